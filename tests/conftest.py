@@ -1,0 +1,55 @@
+"""Shared fixtures: paths to the repository and to ../shared data, and an isolated ROS environment."""
+from __future__ import annotations
+
+import itertools
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+SHARED = REPO.parent / "shared"
+CORRIDOR = SHARED / "data" / "vpr-bench" / "corridor"
+PRECOMPUTED = SHARED / "data" / "vpr-bench" / "precomputed" / "corridor"
+VENV = REPO / ".venv"
+
+_domains = itertools.count(10 + (os.getpid() % 40) * 2)
+
+
+def have_rclpy() -> bool:
+    try:
+        import rclpy  # noqa: F401
+        import vpr_msgs.msg  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+@pytest.fixture
+def ros_env() -> dict[str, str]:
+    """Environment for ROS child processes: its own ROS_DOMAIN_ID, discovery on localhost only."""
+    if not have_rclpy():
+        pytest.skip("needs rclpy and vpr_msgs: run through `make test`")
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(next(_domains))
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["PYTHONUNBUFFERED"] = "1"
+    env["AMENT_PREFIX_PATH"] = os.pathsep.join(
+        p for p in [str(Path(sys.prefix)), env.get("AMENT_PREFIX_PATH", "")] if p
+    )
+    return env
+
+
+@pytest.fixture
+def in_domain(ros_env, monkeypatch):
+    """Put this test process in the same isolated domain as `ros_env` (set before rclpy.init)."""
+    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
+        monkeypatch.setenv(key, ros_env[key])
+    return ros_env
+
+
+def require_shared(path: Path) -> Path:
+    if not path.exists():
+        pytest.skip(f"{path} is missing (../shared is read by the tests)")
+    return path
