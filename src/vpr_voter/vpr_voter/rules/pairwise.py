@@ -1,0 +1,207 @@
+"""Pairwise (Condorcet-family) rules over the weighted majority margins.
+
+N[a, b] is the weight of voters ranking a above b (a ranked and b unranked counts; two unranked
+tie); the margin M[a, b] = N[a, b] - N[b, a]. a beats b when M[a, b] > 0.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from vpr_voter.profile import Profile
+from vpr_voter.rules.base import RuleScores, best, masked_score, pick, rounded
+
+KEMENY_MAX_CANDIDATES = 10
+
+
+def _above(p: Profile) -> np.ndarray:
+    """(F, C, C) B[a, b]: weight of the voters that rank both a and b, a above b (one bincount over
+    every ballot's pairs of positions)."""
+    c = p.candidates
+    k = p.slot_label.shape[2]
+    if k < 2:
+        return np.zeros((p.frames, c, c))
+    upper, lower = np.triu_indices(k, 1)
+    both = p.present[:, :, lower]
+    frame = np.arange(p.frames)[:, None, None] * (c * c)
+    flat = (frame + p.slot_label[:, :, upper] * c + p.slot_label[:, :, lower])[both]
+    weight = np.broadcast_to(p.weights[..., None], both.shape)[both]
+    return np.bincount(flat, weights=weight, minlength=p.frames * c * c).reshape(p.frames, c, c)
+
+
+def _ranking_weight(p: Profile) -> np.ndarray:
+    """(F, C) s[a]: weight of the voters that rank a."""
+    return p.weighted_slot_sum(np.ones(p.slot_label.shape))
+
+
+def _exact(p: Profile, x: np.ndarray) -> np.ndarray:
+    # Sums of integer weights are exact in float64; others are rounded so summation order cannot matter.
+    return x if p.integral_weights else rounded(x)
+
+
+def support(p: Profile) -> np.ndarray:
+    """(F, C, C) N[a, b] = s[a] - B[b, a]: the voters ranking a, less those ranking b above a."""
+    n = _ranking_weight(p)[:, :, None] - np.swapaxes(_above(p), 1, 2)
+    pair = p.valid[:, :, None] & p.valid[:, None, :] & ~np.eye(p.candidates, dtype=bool)
+    return _exact(p, np.where(pair, n, 0.0))
+
+
+def margins(p: Profile) -> np.ndarray:
+    """(F, C, C) M[a, b] = s[a] - s[b] + B[a, b] - B[b, a]; 0 on the diagonal and for non-candidates."""
+    s = np.where(p.valid, _ranking_weight(p), 0.0)
+    above = _above(p)
+    m = s[:, :, None] - s[:, None, :] + above - np.swapaxes(above, 1, 2)
+    m[~(p.valid[:, :, None] & p.valid[:, None, :])] = 0.0
+    return _exact(p, m)
+
+
+def copeland_points(p: Profile, m: np.ndarray) -> np.ndarray:
+    """(F, C) wins + 0.5 * ties against the other candidates (m is 0 against non-candidates)."""
+    wins = (m > 0).sum(axis=2)
+    zeros = (m == 0).sum(axis=2) - (p.candidates - p.valid.sum(axis=1))[:, None] - 1  # less non-candidates, self
+    return wins + 0.5 * zeros
+
+
+def copeland_share(p: Profile, copeland: np.ndarray, winner: np.ndarray) -> np.ndarray:
+    """The winner's Copeland points over C - 1 (1 when it is the only candidate)."""
+    others = p.valid.sum(axis=1) - 1
+    return np.where(others > 0, pick(copeland, winner) / np.maximum(others, 1), np.where(winner >= 0, 1.0, 0.0))
+
+
+def copeland(p: Profile) -> RuleScores:
+    m = margins(p)
+    points = copeland_points(p, m)
+    return RuleScores(masked_score(p, points), copeland_share(p, points, best(p, points)))
+
+
+def condorcet(p: Profile) -> RuleScores:
+    """Condorcet winner if one exists (it alone has C-1 wins); otherwise most wins (Copeland),
+    ties by the sum of margins. Encoded as copeland + margin_sum / (4 C W + 2), which keeps the
+    Copeland order (steps of 0.5) and orders equal Copeland points by margin sum."""
+    m = margins(p)
+    points = copeland_points(p, m)
+    margin_sum = m.sum(axis=2)
+    scale = 4.0 * p.valid.sum(axis=1) * np.maximum(p.weights.sum(axis=1), 1.0) + 2.0
+    score = points + margin_sum / scale[:, None]
+    winner = best(p, score)
+    return RuleScores(masked_score(p, score), copeland_share(p, points, winner))
+
+
+def schulze(p: Profile) -> RuleScores:
+    """Schulze (beat-path) with margins as strengths: P[a, b] is the strongest path from a to b
+    over links with positive margin; a ranks above b when P[a, b] > P[b, a]. Score: how many
+    candidates a ranks above."""
+    m = margins(p)
+    path = np.where(m > 0, m, 0.0)
+    for k in range(p.candidates):
+        path = np.maximum(path, np.minimum(path[:, :, k : k + 1], path[:, k : k + 1, :]))
+    beats = (path > np.swapaxes(path, 1, 2)) & p.valid[:, :, None] & p.valid[:, None, :]
+    score = beats.sum(axis=2).astype(np.float64)
+    winner = best(p, score)
+    return RuleScores(masked_score(p, score), copeland_share(p, copeland_points(p, m), winner))
+
+
+def ranked_pairs(p: Profile) -> RuleScores:
+    """Ranked pairs (Tideman), resolved by the tie-break order as Zavist & Tideman do: take the pairs
+    (a, b) with M[a, b] >= 0 from the largest margin down, equal margins in tie-break order of a,
+    then of b, and lock each unless it would close a cycle. The locked pairs order all candidates;
+    the top one wins."""
+    m = margins(p)
+    score = np.full(p.valid.shape, -np.inf)
+    for f in range(p.frames):
+        score[f] = _ranked_pairs_frame(m[f], p.valid[f], p.priority[f])
+    winner = best(p, score)
+    return RuleScores(score, copeland_share(p, copeland_points(p, m), winner))
+
+
+def _ranked_pairs_frame(m: np.ndarray, valid: np.ndarray, priority: np.ndarray) -> np.ndarray:
+    labels = np.flatnonzero(valid)
+    pairs = sorted((-m[a, b], priority[a], priority[b], a, b) for a in labels for b in labels
+                   if a != b and m[a, b] >= 0)
+    reach = np.eye(m.shape[0], dtype=bool)  # reach[x, y]: a locked path x -> y
+    locked = np.zeros_like(reach)
+    for _, _, _, a, b in pairs:
+        if not reach[b, a]:
+            locked[a, b] = True
+            reach |= np.outer(reach[:, a], reach[b, :])
+    return _order_from_defeats(locked, labels, priority, len(labels))
+
+
+def _order_from_defeats(locked: np.ndarray, labels: np.ndarray, priority: np.ndarray, c: int) -> np.ndarray:
+    """Scores c, c-1, ... for repeatedly taking the best-priority undefeated candidate."""
+    score = np.full(locked.shape[0], -np.inf)
+    remaining = list(labels)
+    for value in range(c, 0, -1):
+        undefeated = [x for x in remaining if not any(locked[y, x] for y in remaining)]
+        chosen = min(undefeated or remaining, key=lambda x: priority[x])
+        score[chosen] = value
+        remaining.remove(chosen)
+    return score
+
+
+def kemeny(p: Profile) -> RuleScores:
+    """Kemeny-Young: the ranking that maximises the total support N[a, b] of its ordered pairs
+    (equal totals: a fixed choice that favours better tie-break priority). Exact, by dynamic
+    programming over subsets of each component of the weak majority graph's condensation
+    (a component that beats every later one strictly comes first in every Kemeny ranking);
+    refused when a component holds more than KEMENY_MAX_CANDIDATES candidates."""
+    n = support(p)
+    m = margins(p)
+    score = np.full(p.valid.shape, -np.inf)
+    for f in range(p.frames):
+        order = []
+        for component in _condensation(m[f], p.valid[f]):
+            if len(component) > KEMENY_MAX_CANDIDATES:
+                raise ValueError(
+                    f"kemeny is exact only up to {KEMENY_MAX_CANDIDATES} candidates in a majority cycle; "
+                    f"this frame has a cycle of {len(component)}. Lower top_k or use schulze/ranked_pairs"
+                )
+            order += _kemeny_order(n[f], component, p.priority[f])
+        for position, label in enumerate(order):
+            score[f, label] = len(order) - position
+    winner = best(p, score)
+    return RuleScores(score, copeland_share(p, copeland_points(p, m), winner))
+
+
+def _condensation(m: np.ndarray, valid: np.ndarray) -> list[list[int]]:
+    """Strongly connected components of 'a does not lose to b' (M[a, b] >= 0), top first."""
+    labels = np.flatnonzero(valid)
+    sub = m[np.ix_(labels, labels)] >= 0
+    reach = sub | np.eye(len(labels), dtype=bool)
+    for k in range(len(labels)):
+        reach |= reach[:, k : k + 1] & reach[k : k + 1, :]
+    seen: set[int] = set()
+    components = []
+    for i in np.argsort(-reach.sum(axis=1), kind="stable"):
+        if i in seen:
+            continue
+        members = [j for j in range(len(labels)) if reach[i, j] and reach[j, i]]
+        seen.update(members)
+        components.append([int(labels[j]) for j in members])
+    return components
+
+
+def _kemeny_order(n: np.ndarray, component: list[int], priority: np.ndarray) -> list[int]:
+    """An optimal Kemeny order of the component, by DP: best[S] = best order of the set S on top."""
+    members = sorted(component, key=lambda x: priority[x])
+    size = len(members)
+    gain = n[np.ix_(members, members)]  # gain[i, j]: support for members[i] above members[j]
+    full = (1 << size) - 1
+    value = {0: 0.0}
+    choice: dict[int, int] = {}
+    for mask in range(1, full + 1):
+        best_value, best_i = -np.inf, -1
+        for i in reversed(range(size)):  # among equal totals, the worst priority goes lowest
+            if mask >> i & 1:
+                rest = mask & ~(1 << i)
+                # i is the lowest of the top set `mask`: everyone in `rest` is above it.
+                v = value[rest] + sum(gain[j, i] for j in range(size) if rest >> j & 1)
+                if v > best_value + 1e-9:
+                    best_value, best_i = v, i
+        value[mask], choice[mask] = best_value, best_i
+    order = []
+    mask = full
+    while mask:
+        i = choice[mask]
+        order.append(members[i])
+        mask &= ~(1 << i)
+    return order[::-1]

@@ -1,0 +1,186 @@
+"""Voting rules on textbook profiles, their properties, the two APIs' agreement, and bad input."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vpr_voter.rules import PAPER_RULES, RULES
+from vpr_voter.voting import rule_names, vote, vote_batch
+
+A, B, C, D = 10, 20, 30, 40
+
+
+def ballots_of(*rankings):
+    """Ballots with descending scores 1, 1/2, 1/3, ... (equal shapes, so 'total' ties follow the ids)."""
+    return [(list(r), [1.0 / (j + 1) for j in range(len(r))]) for r in rankings]
+
+
+def test_all_rules_are_registered_and_documented():
+    assert PAPER_RULES == ("plurality", "borda", "condorcet", "contingent", "irv")
+    for name in ("soft", "dowdall", "copeland", "schulze", "ranked_pairs", "kemeny", "bucklin", "coombs",
+                 "baldwin", "nanson", "approval", "rrf", "combsum", "combmnz"):
+        assert name in RULES
+    for rule in RULES.values():
+        assert rule.definition and rule.confidence and rule.reference
+
+
+def test_condorcet_cycle_has_no_condorcet_winner_and_falls_back_to_the_tie_break():
+    cycle = ballots_of([A, B, C], [B, C, A], [C, A, B])
+    result = vote("condorcet", cycle)
+    assert len(set(np.round(result.scores, 9))) == 1  # one win each, margin sums all zero
+    assert result.winner == A  # equal totals too: the lowest id
+    assert result.confidence == pytest.approx(0.5)  # one win of two
+
+
+def test_irv_and_contingent_disagree():
+    profile = ballots_of([A], [A], [A], [A], [A], [B, C], [B, C], [B, C], [B, C],
+                         [C, B], [C, B], [C, B], [D, C], [D, C])
+    assert vote("contingent", profile).winner == B  # finalists A and B at once: B 7, A 5
+    assert vote("irv", profile).winner == C  # D out, then B out: C gathers 9
+    assert vote("plurality", profile).winner == A
+
+
+def test_irv_and_condorcet_disagree_center_squeeze():
+    profile = ballots_of([A, B, C], [C, B, A], [B, A, C])
+    weights = [35, 33, 32]
+    assert vote("condorcet", profile, weights=weights).winner == B  # beats A 65-35 and C 67-33
+    assert vote("irv", profile, weights=weights).winner == A  # B squeezed out first
+    assert vote("condorcet", profile, weights=weights).confidence == 1.0
+
+
+def test_plurality_and_borda_disagree():
+    profile = ballots_of([A, B, C], [A, B, C], [A, B, C], [B, C, A], [B, C, A])
+    assert vote("plurality", profile).winner == A
+    borda = vote("borda", profile)
+    assert borda.winner == B and borda.ranking.tolist() == [B, A, C]
+    assert borda.scores.tolist() == [12.0, 11.0, 7.0]
+    assert borda.confidence == pytest.approx(12 / 15)
+
+
+def test_unanimous_first_choice_wins_every_rule():
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        ballots = [([A] + rng.permutation([B, C, D])[: rng.integers(0, 4)].tolist(), None) for _ in range(5)]
+        ballots = [(ids, sorted(rng.random(len(ids)), reverse=True)) for ids, _ in ballots]
+        for name in rule_names():
+            assert vote(name, ballots).winner == A, name
+
+
+def test_soft_and_score_fusion_hand_computed():
+    ballots = [([1, 2], [0.8, 0.2]), ([2, 3], [3.0, 1.0])]
+    soft = vote("soft", ballots)  # probabilities: {1: .8, 2: .2} + {2: .75, 3: .25}
+    assert soft.winner == 2 and soft.scores.tolist() == pytest.approx([0.95, 0.8, 0.25])
+    combsum = vote("combsum", ballots)  # min-max: {1: 1, 2: 0} + {2: 1, 3: 0}
+    assert combsum.ranking.tolist() == [1, 2, 3]  # 1 and 2 tie at 1; total ties; lowest id
+    mnz = vote("combmnz", ballots)  # 2 is ranked by both: 1 * 2
+    assert mnz.winner == 2 and mnz.scores[0] == 2.0
+    z = vote("combsum", [([1, 2, 3], [3.0, 2.0, 1.0])], normalisation="zscore")
+    assert z.scores.tolist() == pytest.approx([np.sqrt(1.5), 0.0, -np.sqrt(1.5)])
+    assert vote("rrf", ballots).scores[0] == pytest.approx(1 / 62 + 1 / 61)
+
+
+def test_tie_break_chain_is_configurable_and_id_alone_is_selectable():
+    ballots = [([5, 3], [0.9, 0.1]), ([3, 5], [0.5, 0.4])]  # plurality tie between 3 and 5
+    # total min-max: 5 gets 1 + 0 = 1, 3 gets 0 + 1 = 1 -> still tied -> lowest id
+    assert vote("plurality", ballots).winner == 3
+    skewed = [([5, 3], [0.9, 0.1]), ([3, 5, 7], [0.5, 0.4, 0.0])]  # 5: 1 + 0.8, 3: 0 + 1
+    assert vote("plurality", skewed).winner == 5
+    assert vote("plurality", skewed, tie_break="id").winner == 3
+    assert vote("plurality", skewed, tie_break="score,total,id").winner == 5
+    with pytest.raises(ValueError, match="invalid tie_break"):
+        vote("plurality", skewed, tie_break="random")
+
+
+def random_batch(rng, frames, voters, k, pool):
+    ids = np.full((frames, voters, k), -1)
+    scores = np.zeros((frames, voters, k))
+    for f in range(frames):
+        for i in range(voters):
+            length = int(rng.integers(0, k + 1)) if rng.random() < 0.3 else k
+            ids[f, i, :length] = rng.permutation(pool)[:length]
+            scores[f, i, :length] = np.sort(rng.normal(size=length))[::-1]
+    return ids, scores
+
+
+@pytest.mark.parametrize("rule", rule_names())
+def test_batch_equals_single_frame(rule):
+    rng = np.random.default_rng(sum(map(ord, rule)))
+    pool = 7 if rule == "kemeny" else 40
+    for voters, k in [(1, 3), (3, 5), (8, 4)]:
+        ids, scores = random_batch(rng, 60, voters, k, pool)
+        weights = rng.uniform(0.2, 2.0, size=voters)
+        batch = vote_batch(rule, ids, scores, weights=weights)
+        for f in range(len(ids)):
+            ballots = [(ids[f, i][ids[f, i] >= 0], scores[f, i][ids[f, i] >= 0]) for i in range(voters)]
+            single = vote(rule, ballots, weights=weights)
+            framed = batch.frame(f)
+            assert single.winner == framed.winner
+            assert single.confidence == framed.confidence
+            assert single.ranking.tolist() == framed.ranking.tolist()
+            assert np.array_equal(single.scores, framed.scores)
+
+
+@pytest.mark.parametrize("rule", rule_names())
+def test_integer_weights_equal_repeated_ballots(rule):
+    rng = np.random.default_rng(5 + len(rule))
+    for _ in range(100):
+        voters = int(rng.integers(1, 5))
+        ballots = []
+        for _ in range(voters):
+            length = int(rng.integers(1, 4))
+            ballots.append((rng.permutation(6)[:length], np.sort(rng.random(length))[::-1]))
+        weights = rng.integers(0, 4, size=voters)
+        if weights.sum() == 0:
+            weights[0] = 1
+        repeated = [b for b, w in zip(ballots, weights) for _ in range(w)]
+        weighted = vote(rule, ballots, weights=weights)
+        plain = vote(rule, repeated)
+        assert weighted.winner == plain.winner
+        assert weighted.ranking.tolist() == plain.ranking.tolist()
+        assert weighted.confidence == pytest.approx(plain.confidence)
+
+
+@pytest.mark.parametrize("rule", rule_names())
+def test_confidence_lies_in_unit_interval(rule):
+    rng = np.random.default_rng(99)
+    ids, scores = random_batch(rng, 200, 5, 4, 7 if rule == "kemeny" else 30)
+    result = vote_batch(rule, ids, scores)
+    assert ((result.confidence >= 0) & (result.confidence <= 1)).all()
+    assert (result.winners >= 0).all() == (ids >= 0).any(axis=(1, 2)).all()
+
+
+def test_no_ranked_id_means_no_decision():
+    result = vote("borda", [([], []), ([], [])])
+    assert result.winner == -1 and result.confidence == 0.0 and len(result.ranking) == 0
+
+
+@pytest.mark.parametrize(
+    "call, words",
+    [
+        (lambda: vote("borda", []), "no ballots"),
+        (lambda: vote("borda", [([1, 2], [0.5])]), "2 ids but 1 scores"),
+        (lambda: vote("borda", [([1, 1], [0.5, 0.4])]), "duplicate ids"),
+        (lambda: vote("borda", [([1, -2], [0.5, 0.4])]), "negative reference ids"),
+        (lambda: vote("borda", [([1, 2], [0.5, float("nan")])]), "NaN or infinite"),
+        (lambda: vote("borda", [([1, 2], [0.5, float("inf")])]), "NaN or infinite"),
+        (lambda: vote("borda", [([1, 2], [0.5, 0.4])], weights=[-1.0]), "non-negative"),
+        (lambda: vote("borda", [([1, 2], [0.5, 0.4])], weights=[float("nan")]), "NaN"),
+        (lambda: vote("borda", [([1, 2], [0.5, 0.4])], weights=[1.0, 2.0]), "2 weights for 1 voters"),
+        (lambda: vote("instant_borda", [([1, 2], [0.5, 0.4])]), "valid rules: plurality, borda"),
+        (lambda: vote("approval", [([1, 2], [0.5, 0.4])], k=0), "k >= 1"),
+        (lambda: vote("combsum", [([1, 2], [0.5, 0.4])], normalisation="rank"), "minmax, zscore"),
+        (lambda: vote("borda", [([1, 2], [0.5, 0.4])], k=3), "no option"),
+        (lambda: vote_batch("borda", np.array([[[1, -1, 2]]]), np.zeros((1, 1, 3))), "pads the end"),
+    ],
+)
+def test_bad_input_gets_a_value_error_naming_the_problem(call, words):
+    with pytest.raises(ValueError) as caught:
+        call()
+    assert words in str(caught.value)
+
+
+def test_kemeny_refuses_beyond_its_bound_with_advice():
+    rng = np.random.default_rng(0)
+    big_cycle = [(rng.permutation(30)[:12], np.linspace(1, 0, 12)) for _ in range(9)]
+    with pytest.raises(ValueError, match="exact only up to 10 candidates.*Lower top_k"):
+        vote("kemeny", big_cycle)
