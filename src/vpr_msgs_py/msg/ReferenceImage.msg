@@ -9,8 +9,10 @@ string reference_set
 # The image's id within the reference set (0-based, dense).
 uint32 reference_id
 
-# The image itself.
+# The image itself: raw in `image`, or compressed (jpeg, png) in `compressed_image`; the other is empty
+# (image.data empty / compressed_image.data empty).
 sensor_msgs/Image image
+sensor_msgs/CompressedImage compressed_image
 
 # Pose of the place, when the dataset has one (pose_valid false otherwise).
 bool pose_valid

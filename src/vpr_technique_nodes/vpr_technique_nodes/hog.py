@@ -1,0 +1,39 @@
+"""HOG: a Dalal-Triggs histogram of oriented gradients of the whole image as a global descriptor.
+
+VPR-Bench's configuration: the gray image resized to 512 x 512, 16 x 16 blocks at stride 8 of
+16 x 16 cells, 9 orientation bins (OpenCV's HOGDescriptor), compared by cosine similarity.
+(Dalal & Triggs, CVPR 2005; as used in VPR-Bench, Zaffar et al., IJCV 2021.)
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+
+from vpr_technique_nodes.technique import Technique, l2_normalise, to_gray
+
+
+@dataclass
+class Hog(Technique):
+    size: int = 512
+    block: int = 16
+    stride: int = 8
+    cell: int = 16
+    bins: int = 9
+
+    def __post_init__(self) -> None:
+        import cv2
+
+        self.name = "hog"
+        self._hog = cv2.HOGDescriptor((self.size, self.size), (self.block, self.block),
+                                      (self.stride, self.stride), (self.cell, self.cell), self.bins)
+
+    def parameters(self) -> dict[str, Any]:
+        return {"size": self.size, "block": self.block, "stride": self.stride, "cell": self.cell, "bins": self.bins}
+
+    def describe(self, images: Sequence[np.ndarray]) -> np.ndarray:
+        import cv2
+
+        rows = [self._hog.compute(cv2.resize(to_gray(img), (self.size, self.size))).ravel() for img in images]
+        return l2_normalise(np.asarray(rows, dtype=np.float32).reshape(len(rows), -1))

@@ -1,0 +1,58 @@
+"""Technique names -> constructors, and the parameters each accepts (what the node declares)."""
+from __future__ import annotations
+
+from typing import Any, Callable
+
+from vpr_technique_nodes.technique import Technique, TechniqueError
+
+
+def _hog(**p):
+    from vpr_technique_nodes.hog import Hog
+    return Hog(**p)
+
+
+def _cohog(**p):
+    from vpr_technique_nodes.cohog import CoHog
+    return CoHog(**p)
+
+
+def _sad(**p):
+    from vpr_technique_nodes.sad import Sad
+    return Sad(**p)
+
+
+def _precomputed(**p):
+    from vpr_technique_nodes.precomputed import Precomputed
+    return Precomputed(**p)
+
+
+def _alexnet(**p):
+    from vpr_technique_nodes.cnn import AlexNet
+    return AlexNet(**p)
+
+
+def _netvlad(**p):
+    from vpr_technique_nodes.cnn import NetVlad
+    return NetVlad(**p)
+
+
+# name -> (constructor, {parameter: default}) ; the defaults are the published configurations
+TECHNIQUES: dict[str, tuple[Callable[..., Technique], dict[str, Any]]] = {
+    "hog": (_hog, {"size": 512, "block": 16, "stride": 8, "cell": 16, "bins": 9}),
+    "cohog": (_cohog, {"cell": 16, "bins": 8, "entropy_threshold": 0.4}),
+    "sad": (_sad, {"width": 32, "height": 24, "patch": 8}),
+    "precomputed": (_precomputed, {"matrix_path": "", "label": "precomputed"}),
+    "alexnet": (_alexnet, {"weights": "", "device": "cpu", "width": 1}),
+    "netvlad": (_netvlad, {"weights": "", "device": "cpu", "width": 1, "clusters": 64}),
+}
+
+
+def create(name: str, **parameters: Any) -> Technique:
+    """A technique by name with the given parameters (unknown ones are an error naming the valid ones)."""
+    if name not in TECHNIQUES:
+        raise TechniqueError(f"unknown technique {name!r}; valid techniques: {', '.join(TECHNIQUES)}")
+    constructor, defaults = TECHNIQUES[name]
+    unknown = set(parameters) - set(defaults)
+    if unknown:
+        raise TechniqueError(f"technique {name!r} has no parameter(s) {sorted(unknown)}; its parameters: {', '.join(defaults)}")
+    return constructor(**{**defaults, **parameters})

@@ -1,0 +1,50 @@
+"""SAD: patch-normalised sum of absolute differences between tiny downsampled images.
+
+Each image is converted to gray, resized to `width` x `height` pixels (area interpolation), and
+every `patch` x `patch` patch is normalised to zero mean and unit standard deviation; two images
+are compared by the mean absolute difference of their pixels, and the similarity is its negative
+(higher = more similar). (Milford, "Vision-based place recognition: how low can you go?", IJRR 2013.)
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+
+from vpr_technique_nodes.technique import Technique, TechniqueError, to_gray
+
+
+@dataclass
+class Sad(Technique):
+    width: int = 32
+    height: int = 24
+    patch: int = 8
+    chunk: int = 4096  # references compared per step (bounds the temporary array)
+
+    def __post_init__(self) -> None:
+        self.name = "sad"
+        if self.width % self.patch or self.height % self.patch:
+            raise TechniqueError(f"sad: width {self.width} and height {self.height} must be multiples of patch {self.patch}")
+
+    def parameters(self) -> dict[str, Any]:
+        return {"width": self.width, "height": self.height, "patch": self.patch}
+
+    def describe(self, images: Sequence[np.ndarray]) -> np.ndarray:
+        import cv2
+
+        tiny = np.stack([cv2.resize(to_gray(img), (self.width, self.height), interpolation=cv2.INTER_AREA)
+                         for img in images]).astype(np.float32) if len(images) else np.zeros((0, self.height, self.width), np.float32)
+        p = self.patch
+        blocks = tiny.reshape(len(tiny), self.height // p, p, self.width // p, p)
+        mean = blocks.mean(axis=(2, 4), keepdims=True)
+        std = blocks.std(axis=(2, 4), keepdims=True)
+        normalised = (blocks - mean) / np.where(std > 0, std, 1.0)
+        return normalised.reshape(len(tiny), -1).astype(np.float32)
+
+    def similarity(self, queries: np.ndarray) -> np.ndarray:
+        out = np.empty((len(queries), self.reference_count), np.float32)
+        for start in range(0, self.reference_count, self.chunk):
+            refs = self.references[start : start + self.chunk]
+            out[:, start : start + len(refs)] = -np.abs(queries[:, None, :] - refs[None, :, :]).mean(axis=2)
+        return out
