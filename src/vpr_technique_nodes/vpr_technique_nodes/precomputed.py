@@ -1,7 +1,9 @@
 """Precomputed: replay a VPR-Bench similarity matrix, so published techniques join the live ensemble.
 
-A VPR-Bench `precomputed_data_corrected.npy` holds a (queries x references) similarity matrix of
-one technique on one dataset (format: ../shared/data/vpr-bench/README.md). A frame is mapped to its
+`matrix_path` is a VPR-Bench `precomputed_data_corrected.npy` (a (queries x references) similarity
+matrix of one technique on one dataset; format: ../shared/data/vpr-bench/README.md), or a ballots
+bag written by `vpr-import ballots` (then the technique `label`'s recorded top-K, as in the bundled
+bags/corridor_ballots; its ranks beyond K score -inf). A frame is mapped to its
 query row by its header stamp (the importer's convention, `vpr_msgs_py.dataset.query_index`), never
 by arrival order; a frame whose stamp maps to no row is refused.
 """
@@ -17,6 +19,32 @@ from vpr_msgs_py.dataset import query_index
 from vpr_technique_nodes.technique import Query, Ranking, Technique, TechniqueError, top_k
 
 
+def load_ballots_matrix(path: Path, label: str) -> np.ndarray:
+    """(queries, references) matrix of a ballots bag: each query row holds the technique's recorded
+    scores at its ranked ids and -inf elsewhere."""
+    from vpr_msgs_py.bags import BagError, read_messages
+    from vpr_msgs_py.dataset import BALLOT_TOPIC
+    from vpr_msgs_py.stamps import stamp_to_ns
+
+    rows: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    references = 0
+    try:
+        for _, _, msg in read_messages(path, [BALLOT_TOPIC]):
+            if msg.technique == label:
+                index = query_index(stamp_to_ns(msg.header.stamp))
+                if index is not None:
+                    rows[index] = (np.asarray(msg.ids, np.int64), np.asarray(msg.scores, np.float32))
+                    references = max(references, int(msg.reference_count))
+    except BagError as error:
+        raise TechniqueError(f"precomputed: {error}") from error
+    if not rows:
+        raise TechniqueError(f"precomputed: {path} has no ballots of technique {label!r}; set `label` to one it has")
+    matrix = np.full((max(rows) + 1, references or max(int(i.max()) for i, _ in rows.values()) + 1), -np.inf, np.float32)
+    for index, (ids, scores) in rows.items():
+        matrix[index, ids] = scores
+    return matrix
+
+
 def load_vpr_bench_matrix(path: str | Path) -> np.ndarray:
     """The (queries, references) similarity matrix of a VPR-Bench precomputed file."""
     path = Path(path)
@@ -27,7 +55,7 @@ def load_vpr_bench_matrix(path: str | Path) -> np.ndarray:
         matrix = np.asarray(data[3], dtype=np.float32)
     except Exception as error:  # noqa: BLE001 - any unreadable file gets the same advice
         raise TechniqueError(f"precomputed: cannot read {path} as a VPR-Bench precomputed file: {error}") from error
-    if matrix.ndim != 2 or not np.isfinite(matrix).all():
+    if matrix.ndim != 2 or np.isnan(matrix).any():
         raise TechniqueError(f"precomputed: {path} item 3 is not a finite (queries x references) matrix")
     return matrix
 
@@ -41,7 +69,10 @@ class Precomputed(Technique):
     def __post_init__(self) -> None:
         self.name = self.label
         if self.matrix is None:
-            self.matrix = load_vpr_bench_matrix(self.matrix_path)
+            from vpr_msgs_py.bags import is_bag
+
+            path = Path(self.matrix_path)
+            self.matrix = load_ballots_matrix(path, self.label) if is_bag(path) else load_vpr_bench_matrix(path)
         self.references = np.zeros((self.matrix.shape[1], 0), np.float32)  # the map is the matrix's columns
 
     def parameters(self) -> dict[str, Any]:

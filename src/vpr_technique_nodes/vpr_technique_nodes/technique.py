@@ -42,6 +42,7 @@ def top_k(similarities: np.ndarray, k: int) -> Ranking:
     candidates = np.argpartition(-similarities, k - 1)[:k] if k < len(similarities) else np.arange(len(similarities))
     order = np.lexsort((candidates, -similarities[candidates]))
     chosen = candidates[order]
+    chosen = chosen[np.isfinite(similarities[chosen])]  # -inf: not ranked (a replayed top-K ends there)
     return Ranking(chosen.astype(np.uint32), similarities[chosen].astype(np.float32))
 
 

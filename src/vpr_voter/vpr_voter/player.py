@@ -1,0 +1,102 @@
+"""`vpr-play BAG`: publish the query images of a dataset bag with their recorded header stamps.
+
+Compressed queries are decoded and published as sensor_msgs/Image (rgb8). The player waits until
+`--wait-for` subscribers have joined the image topic (so no frame is lost at start), publishes at
+`--rate` frames per second, and exits when the bag ends.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from vpr_msgs_py.dataset import QUERY_COMPRESSED_TOPIC, QUERY_TOPIC
+
+
+def query_frames(bag: Path):
+    """(stamp_ns, header fields, BGR image) of every query in the bag, in stamp order."""
+    from vpr_msgs_py.bags import read_messages
+    from vpr_msgs_py.images import decode_compressed, decode_image
+    from vpr_msgs_py.stamps import stamp_to_ns
+
+    frames = []
+    for topic, _, msg in read_messages(bag, [QUERY_TOPIC, QUERY_COMPRESSED_TOPIC]):
+        if topic == QUERY_TOPIC:
+            image = decode_image(msg.encoding, msg.height, msg.width, msg.step, msg.data, msg.is_bigendian)
+        else:
+            image = decode_compressed(msg.format, msg.data)
+        frames.append((stamp_to_ns(msg.header.stamp), msg.header.frame_id, image))
+    return sorted(frames, key=lambda f: f[0])
+
+
+def main(argv: list[str] | None = None) -> int:
+    import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.utilities import remove_ros_args
+    from sensor_msgs.msg import Image
+
+    from vpr_msgs_py.bags import BagError
+    from vpr_msgs_py.images import encode_rgb8
+    from vpr_msgs_py.stamps import ns_to_stamp
+
+    argv = sys.argv if argv is None else argv
+    parser = argparse.ArgumentParser(prog="vpr-play", description=__doc__.splitlines()[0])
+    parser.add_argument("bag", type=Path)
+    parser.add_argument("--rate", type=float, default=10.0, help="frames per second (default 10)")
+    parser.add_argument("--topic", default=QUERY_TOPIC)
+    parser.add_argument("--wait-for", type=int, default=0, help="subscribers to wait for before playing")
+    parser.add_argument("--wait-timeout", type=float, default=120.0)
+    parser.add_argument("--first", type=int, default=0, help="first frame to play")
+    parser.add_argument("--count", type=int, default=0, help="frames to play (default: all)")
+    parser.add_argument("--loop", action="store_true", help="play again from the start until stopped (stamps repeat)")
+    args = parser.parse_args(remove_ros_args(argv)[1:])
+    try:
+        frames = query_frames(args.bag)
+    except BagError as error:
+        print(f"vpr-play: {error}", file=sys.stderr)
+        return 1
+    frames = frames[args.first : args.first + args.count if args.count else None]
+    if not frames:
+        print(f"vpr-play: {args.bag} has no query images on {QUERY_TOPIC} or {QUERY_COMPRESSED_TOPIC}", file=sys.stderr)
+        return 1
+    rclpy.init(args=argv)
+    node = rclpy.create_node("vpr_play")
+    publisher = node.create_publisher(Image, args.topic, QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    try:
+        deadline = time.monotonic() + args.wait_timeout
+        while publisher.get_subscription_count() < args.wait_for and time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.1)
+        if publisher.get_subscription_count() < args.wait_for:
+            node.get_logger().warning(f"only {publisher.get_subscription_count()} of {args.wait_for} subscribers joined; playing anyway")
+        time.sleep(0.5)  # let the matched subscriptions settle
+        period = 1.0 / args.rate if args.rate > 0 else 0.0
+        start = time.monotonic()
+        played = 0
+        while True:
+            for stamp_ns, frame_id, image in frames:
+                msg = Image()
+                msg.header.stamp.sec, msg.header.stamp.nanosec = ns_to_stamp(stamp_ns)
+                msg.header.frame_id = frame_id
+                msg.encoding, msg.height, msg.width, msg.step, data = encode_rgb8(image)
+                msg.data = data.tobytes()
+                wait = start + played * period - time.monotonic()
+                if wait > 0:
+                    time.sleep(wait)
+                publisher.publish(msg)
+                played += 1
+            if not args.loop:
+                break
+        node.get_logger().info(f"played {played} frames from {args.bag}")
+        time.sleep(0.5)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
