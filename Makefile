@@ -10,8 +10,13 @@ PYTEST_ARGS ?=
 bootstrap:
 	@tools/bootstrap
 
+# The live graph (player, 10 technique nodes, voter) on the bundled Corridor bag, then the report.
 demo: bootstrap
-	vpr-smoke
+	rm -f reports/live_decisions.jsonl && mkdir -p reports
+	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-42} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST \
+	  vpr-launch src/vpr_voter/launch/corridor.yaml --record reports/live_decisions.jsonl
+	vpr-evaluate bags/corridor_ballots --top-k 1,5,10,20 --out reports/corridor --calibrate --quiet
+	@echo "live decisions: reports/live_decisions.jsonl; report: reports/corridor/summary.md"
 
 test: bootstrap
 	python -m pytest $(PYTEST_ARGS)

@@ -1,0 +1,85 @@
+"""Metrics of place matches against ground truth: accuracy, PR curves, Recall@N, McNemar's test.
+
+A query's decision is correct when the matched reference id is one of the query's correct ids.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+Z_LEVELS = {"90%": 1.6448536269514722, "95%": 1.959963984540054, "99%": 2.5758293035489004}
+
+
+def correct_matches(winners: np.ndarray, truth: list[set[int]]) -> np.ndarray:
+    """(Q,) bool: winners[q] is among truth[q] (a winner of -1, no decision, is never correct)."""
+    return np.array([int(w) in t for w, t in zip(winners, truth)], dtype=bool)
+
+
+@dataclass(frozen=True)
+class PrCurve:
+    """Precision and recall when accepting the decisions with confidence >= each threshold."""
+
+    thresholds: np.ndarray
+    precision: np.ndarray
+    recall: np.ndarray
+    auc: float  # area under the step curve: sum of (recall_i - recall_{i-1}) * precision_i
+    recall_at_full_precision: float
+
+
+def pr_curve(confidence: np.ndarray, correct: np.ndarray, positives: int | None = None) -> PrCurve:
+    """The PR curve of decisions ranked by confidence; frames with equal confidence are accepted together.
+
+    Recall counts correct accepted decisions over `positives` (default: all queries)."""
+    confidence = np.asarray(confidence, dtype=np.float64)
+    correct = np.asarray(correct, dtype=bool)
+    positives = len(correct) if positives is None else positives
+    if len(correct) == 0 or positives == 0:
+        return PrCurve(np.zeros(0), np.zeros(0), np.zeros(0), 0.0, 0.0)
+    order = np.argsort(-confidence, kind="stable")
+    conf, hits = confidence[order], correct[order]
+    last_of_group = np.r_[conf[1:] != conf[:-1], True]
+    tp = np.cumsum(hits)[last_of_group]
+    accepted = (np.arange(len(conf)) + 1)[last_of_group]
+    precision = tp / accepted
+    recall = tp / positives
+    auc = float(np.sum(np.diff(np.r_[0.0, recall]) * precision))
+    full = recall[precision >= 1.0]
+    return PrCurve(conf[last_of_group], precision, recall, auc, float(full.max()) if len(full) else 0.0)
+
+
+def recall_at_n(rankings: np.ndarray, truth: list[set[int]], ns: tuple[int, ...] = (1, 5, 10, 20)) -> dict[int, float]:
+    """Share of queries with a correct id among the first N of the fused ranking ((Q, C) ids, -1 padded)."""
+    out = {}
+    for n in ns:
+        hits = [bool(set(int(i) for i in row[:n] if i >= 0) & t) for row, t in zip(rankings, truth)]
+        out[n] = float(np.mean(hits)) if hits else 0.0
+    return out
+
+
+@dataclass(frozen=True)
+class McNemar:
+    """McNemar's test of rule A against rule B on the same queries (the paper's form of Z)."""
+
+    a_only: int  # Nsf: A correct, B wrong
+    b_only: int  # Nfs: A wrong, B correct
+    z: float  # (Nsf - Nfs) / sqrt(Nsf + Nfs), positive when A wins; 0 when they never differ
+    p_value: float  # exact two-sided binomial p-value
+    significant: dict[str, bool]  # |z| beyond the two-sided 90/95/99% normal quantiles
+
+
+def mcnemar(correct_a: np.ndarray, correct_b: np.ndarray) -> McNemar:
+    a = np.asarray(correct_a, bool)
+    b = np.asarray(correct_b, bool)
+    nsf, nfs = int(np.sum(a & ~b)), int(np.sum(~a & b))
+    n = nsf + nfs
+    z = (nsf - nfs) / math.sqrt(n) if n else 0.0
+    k = min(nsf, nfs)
+    p = min(1.0, 2.0 * sum(math.comb(n, i) for i in range(k + 1)) / 2.0**n) if n else 1.0
+    return McNemar(nsf, nfs, z, p, {level: abs(z) > q for level, q in Z_LEVELS.items()})
+
+
+def oracle_bound(technique_winners: np.ndarray, truth: list[set[int]]) -> float:
+    """Share of queries where at least one technique's top-1 is correct ((Q, N) top-1 ids, -1 absent)."""
+    return float(np.mean([bool(set(int(w) for w in row) & t) for row, t in zip(technique_winners, truth)])) if truth else 0.0
