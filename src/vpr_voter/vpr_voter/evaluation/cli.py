@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vpr_msgs_py.bags import BagError
 from vpr_voter.evaluation.ballots import BallotTable, EvaluationError, compute_ballots, load_ballot_bags
 from vpr_voter.evaluation.metrics import correct_matches
 from vpr_voter.evaluation.report import evaluate, r, write_report
@@ -89,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
             target = args.weights_out or out / "weights.yaml"
             write_weights(target, extra["calibration"]["weights"], "vpr-evaluate --calibrate: top-1 accuracy on even queries, mean 1")
             print(f"vpr-evaluate: weights written to {target} (voter: -p weights:={target})")
-    except EvaluationError as error:
+    except (EvaluationError, BagError) as error:
         print(f"vpr-evaluate: {error}", file=sys.stderr)
         return 1
     print(f"vpr-evaluate: report written to {out}/ (summary.md, report.json, decisions.csv, figures)")

@@ -43,8 +43,13 @@ def evaluate(table: BallotTable, rules: list[str], ks: list[int], tie_break: str
     for k in tqdm(ks, desc="K", disable=not progress, leave=False):
         ids, scores = table.top(k)
         ids, scores = ids[frames], scores[frames]
-        entry: dict[str, Any] = {"rules": {}, "techniques": {}}
-        results: dict[str, BatchResult] = {rule: vote_batch(rule, ids, scores, weights=w, tie_break=tie_break) for rule in rules}
+        entry: dict[str, Any] = {"rules": {}, "techniques": {}, "refused": {}}
+        results: dict[str, BatchResult] = {}
+        for rule in rules:
+            try:
+                results[rule] = vote_batch(rule, ids, scores, weights=w, tie_break=tie_break)
+            except ValueError as error:  # e.g. kemeny beyond its exact bound: reported, not fatal
+                entry["refused"][rule] = str(error)
         correct: dict[str, np.ndarray] = {}
         for rule, result in results.items():
             item: dict[str, Any] = {"mean_confidence": r(result.confidence.mean()) if len(frames) else 0.0}
@@ -69,13 +74,13 @@ def evaluate(table: BallotTable, rules: list[str], ks: list[int], tie_break: str
         if truth is not None:
             entry["oracle"] = r(oracle_bound(top1, truth))
             entry["mcnemar"] = {}
-            for a in rules:
-                for b in rules:
+            for a in results:
+                for b in results:
                     if a != b:
                         test = mcnemar(correct[a], correct[b])
                         entry["mcnemar"][f"{a} vs {b}"] = {"a_only": test.a_only, "b_only": test.b_only, "z": r(test.z),
                                                             "p_value": r(test.p_value), "significant": test.significant}
-            entry["ranking"] = sorted(rules, key=lambda x: (-entry["rules"][x]["correct"], -entry["rules"][x]["auc_pr"], x))
+            entry["ranking"] = sorted(results, key=lambda x: (-entry["rules"][x]["correct"], -entry["rules"][x]["auc_pr"], x))
             best = max(table.techniques, key=lambda t: (entry["techniques"][t]["accuracy"], t)) if table.techniques else ""
             entry["best_technique"] = {"name": best, "accuracy": entry["techniques"].get(best, {}).get("accuracy", 0.0)}
         summary["by_k"][str(k)] = entry
@@ -113,7 +118,7 @@ def write_figures(folder: Path, report: dict[str, Any]) -> list[str]:
 
     names = []
     for k, entry in report["by_k"].items():
-        rules, techniques = report["rules"], report["techniques"]
+        rules, techniques = list(entry["rules"]), report["techniques"]
         labels = rules + techniques
         values = [entry["rules"][x]["correct"] for x in rules] + [entry["techniques"][t]["correct"] for t in techniques]
         angles = np.linspace(0, 2 * np.pi, len(labels), endpoint=False).tolist()
@@ -177,6 +182,8 @@ def markdown(report: dict[str, Any], figures: list[str]) -> str:
             for t, e in entry["techniques"].items():
                 lines.append(f"| {t} | {e['correct']} | {e['accuracy']:.3f} |")
             lines.append("")
+            for rule, reason in entry["refused"].items():
+                lines += [f"{rule}: not computed at K = {k}: {reason}", ""]
         else:
             lines += ["| rule | mean confidence |", "| --- | ---: |"]
             lines += [f"| {rule} | {e['mean_confidence']:.3f} |" for rule, e in entry["rules"].items()] + [""]

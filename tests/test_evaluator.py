@@ -1,0 +1,166 @@
+"""The offline evaluator on the bundled bags: values checked against an independent computation,
+determinism, sweeps, calibration, and bad input."""
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import CORRIDOR, PRECOMPUTED, REPO, require_shared
+from vpr_msgs_py.bags import BagWriter
+from vpr_msgs_py.ballot import BallotData
+from vpr_msgs_py.convert import ballot_to_bag
+from vpr_msgs_py.dataset import BALLOT_TOPIC, query_stamp_ns
+from vpr_voter.evaluation.cli import main as evaluate_main
+from vpr_voter.weights import parse_weights
+
+BALLOTS = REPO / "bags" / "corridor_ballots"
+PAPER_EIGHT = ["AMOSNet", "AlexNet_VPR", "CALC", "CoHOG", "HOG", "HybridNet", "NetVLAD", "RegionVLAD"]
+
+
+def run(tmp_path, *args) -> dict:
+    out = tmp_path / "report"
+    assert evaluate_main([*map(str, args), "--out", str(out), "--quiet"]) == 0
+    return json.loads((out / "report.json").read_text())
+
+
+def independent_truth():
+    rows = np.load(require_shared(CORRIDOR / "ground_truth_new.npy"), allow_pickle=True, encoding="latin1")
+    return [set(int(i) for i in row[1]) for row in rows]
+
+
+def independent_ballots(k):
+    """(Q, N, K) ids and scores straight from VPR-Bench's matrices (argsort, not our code)."""
+    ids, scores = [], []
+    for name in PAPER_EIGHT:
+        m = np.load(require_shared(PRECOMPUTED / name / "precomputed_data_corrected.npy"), allow_pickle=True,
+                    encoding="latin1")[3]
+        order = np.lexsort((np.arange(m.shape[1])[None, :].repeat(len(m), 0), -m), axis=1)[:, :k]
+        ids.append(order)
+        scores.append(np.take_along_axis(m, order, axis=1))
+    return np.stack(ids, axis=1), np.stack(scores, axis=1)
+
+
+def independent_vote(ids_q, scores_q, points):
+    """Winner by (points, sum of min-max normalised scores, lowest id): the README's definition, in plain Python."""
+    tally, total = {}, {}
+    for b_ids, b_scores in zip(ids_q, scores_q):
+        lo, hi = min(b_scores), max(b_scores)
+        for j, (c, s) in enumerate(zip(b_ids, b_scores)):
+            tally[int(c)] = tally.get(int(c), 0.0) + points(j)
+            total[int(c)] = total.get(int(c), 0.0) + ((s - lo) / (hi - lo) if hi > lo else 1.0)
+    return min(tally, key=lambda c: (-round(tally[c], 9), -round(total[c], 9), c))
+
+
+def test_corridor_k5_against_an_independent_computation(tmp_path):
+    report = run(tmp_path, BALLOTS, "--top-k", "5")
+    entry = report["by_k"]["5"]
+    truth = independent_truth()
+    ids, scores = independent_ballots(5)
+    assert entry["best_technique"] == {"name": "HybridNet", "accuracy": pytest.approx(0.901, abs=1e-3)}
+    assert entry["oracle"] == pytest.approx(0.982, abs=1e-3)
+    assert entry["oracle"] == pytest.approx(np.mean([bool(set(ids[q, :, 0]) & truth[q]) for q in range(111)]))
+    for n, name in enumerate(PAPER_EIGHT):
+        expected = np.mean([ids[q, n, 0] in truth[q] for q in range(111)])
+        assert entry["techniques"][name]["accuracy"] == pytest.approx(expected, abs=1e-6)
+    for rule, points in [("plurality", lambda j: 1.0 if j == 0 else 0.0), ("borda", lambda j: 5.0 - j)]:
+        expected = sum(independent_vote(ids[q], scores[q], points) in truth[q] for q in range(111))
+        assert entry["rules"][rule]["correct"] == expected, rule
+    assert set(entry["rules"]) == {"plurality", "borda", "condorcet", "contingent", "irv"}
+    assert sorted(entry["ranking"]) == sorted(entry["rules"])
+
+
+def test_the_same_inputs_give_byte_identical_json(tmp_path):
+    run(tmp_path / "a", BALLOTS, "--top-k", "1,5")
+    run(tmp_path / "b", BALLOTS, "--top-k", "1,5")
+    assert (tmp_path / "a/report/report.json").read_bytes() == (tmp_path / "b/report/report.json").read_bytes()
+
+
+def test_sweep_reports_every_rule_at_every_k_with_all_outputs(tmp_path):
+    report = run(tmp_path, BALLOTS, "--top-k", "1,5,10,20", "--rules", "all")
+    assert sorted(report["by_k"], key=int) == ["1", "5", "10", "20"]
+    for entry in report["by_k"].values():
+        assert len(entry["rules"]) + len(entry["refused"]) == 19
+        assert set(entry["refused"]) <= {"kemeny"}  # refused only beyond its exact bound, with the reason
+        z = entry["mcnemar"]["borda vs plurality"]
+        assert z["z"] == pytest.approx(-entry["mcnemar"]["plurality vs borda"]["z"])
+    out = tmp_path / "report"
+    for name in ("summary.md", "decisions.csv", "radar_k5.png", "pr_k5.png", "mcnemar_k20.png"):
+        assert (out / name).is_file()
+    computed = sum(len(e["rules"]) for e in report["by_k"].values())
+    assert len((out / "decisions.csv").read_text().splitlines()) == 1 + computed * 111
+
+
+def test_calibration_learns_on_one_half_and_measures_on_the_other(tmp_path):
+    report = run(tmp_path, BALLOTS, "--top-k", "5", "--calibrate")
+    calibration = report["calibration"]
+    assert calibration["learned_on"] != calibration["measured_on"]
+    weights = parse_weights(str(tmp_path / "report" / "weights.yaml"))
+    assert weights == pytest.approx(calibration["weights"])
+    assert weights["HybridNet"] > weights["CALC"]
+    assert {row["rule"] for row in calibration["held_out"]} == set(report["rules"])
+
+
+def write_ballots(path: Path, frames: int, ids_of=lambda q, t: [q % 5, (q + 1) % 5], truth=True):
+    from vpr_voter.dataset_import import write_truth
+
+    with BagWriter(path) as bag:
+        for q in range(frames):
+            for t in ("a", "b"):
+                b = BallotData(query_stamp_ns(q), t, "toy/ref", np.array(ids_of(q, t)), np.array([1.0, 0.5]))
+                msg = ballot_to_bag(b, bag.store)
+                msg.reference_count = 5  # written raw: a bag may hold ids our own validation would refuse
+                bag.write(BALLOT_TOPIC, "vpr_msgs/msg/Ballot", msg, query_stamp_ns(q))
+            if truth:
+                write_truth(bag, query_stamp_ns(q), q, "toy/ref", [q % 5])
+
+
+def test_a_bag_without_ground_truth_gives_a_report_that_says_so(tmp_path, capsys):
+    write_ballots(tmp_path / "plain", 4, truth=False)
+    report = run(tmp_path, tmp_path / "plain")
+    assert report["has_ground_truth"] is False and "accuracy" not in report["by_k"]["5"]["rules"]["borda"]
+    assert "No ground truth" in (tmp_path / "report" / "summary.md").read_text()
+    assert "carry no ground truth" in capsys.readouterr().err
+
+
+def test_bad_input_names_the_file_and_the_problem(tmp_path, capsys):
+    corrupt = tmp_path / "corrupt"
+    shutil.copytree(BALLOTS, corrupt)
+    mcap = next(corrupt.glob("*.mcap"))
+    mcap.write_bytes(mcap.read_bytes()[: len(mcap.read_bytes()) // 2])
+    assert evaluate_main([str(corrupt), "--out", str(tmp_path / "r1"), "--quiet"]) == 1
+    assert "corrupt" in capsys.readouterr().err and not (tmp_path / "r1").exists()
+
+    write_ballots(tmp_path / "outside", 3, ids_of=lambda q, t: [1, 7])
+    assert evaluate_main([str(tmp_path / "outside"), "--out", str(tmp_path / "r2"), "--quiet"]) == 1
+    assert "reference id 7, outside its reference set of 5" in capsys.readouterr().err
+
+    write_ballots(tmp_path / "three", 3)
+    write_ballots(tmp_path / "four", 4)
+    assert evaluate_main([str(tmp_path / "three"), str(tmp_path / "four"), "--out", str(tmp_path / "r3"), "--quiet"]) == 1
+    assert "query counts differ" in capsys.readouterr().err
+
+    assert evaluate_main([str(BALLOTS), "--rules", "majority", "--out", str(tmp_path / "r4"), "--quiet"]) == 1
+    assert "valid rules" in capsys.readouterr().err
+
+
+def test_a_failed_report_leaves_no_half_written_folder(tmp_path, monkeypatch):
+    from vpr_voter.evaluation import report as report_module
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(report_module, "write_figures", broken)
+    with pytest.raises(RuntimeError):
+        evaluate_main([str(BALLOTS), "--out", str(tmp_path / "r"), "--quiet"])
+    assert not (tmp_path / "r").exists() and not list(tmp_path.glob(".r.*"))
+
+
+def test_images_run_in_process_through_techniques(tmp_path):
+    report = run(tmp_path, REPO / "bags" / "corridor", "--techniques", "sad,hog", "--top-k", "5")
+    entry = report["by_k"]["5"]
+    assert set(entry["techniques"]) == {"sad", "hog"}
+    assert entry["techniques"]["hog"]["accuracy"] > 0.4

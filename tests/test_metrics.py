@@ -1,0 +1,45 @@
+"""Evaluation metrics on hand-computed cases."""
+import math
+
+import numpy as np
+import pytest
+
+from vpr_voter.evaluation.metrics import correct_matches, mcnemar, oracle_bound, pr_curve, recall_at_n
+
+
+def test_mcnemar_known_table():
+    # A right / B wrong on 8 queries, A wrong / B right on 2, both agree on the rest.
+    a = np.array([1] * 8 + [0] * 2 + [1] * 5 + [0] * 3, bool)
+    b = np.array([0] * 8 + [1] * 2 + [1] * 5 + [0] * 3, bool)
+    test = mcnemar(a, b)
+    assert (test.a_only, test.b_only) == (8, 2)
+    assert test.z == pytest.approx(6 / math.sqrt(10))  # 1.897
+    assert test.p_value == pytest.approx(2 * (1 + 10 + 45) / 1024)  # exact binomial: 0.109375
+    assert test.significant == {"90%": True, "95%": False, "99%": False}
+    assert mcnemar(b, a).z == pytest.approx(-test.z)
+    assert mcnemar(a, a).z == 0.0 and mcnemar(a, a).p_value == 1.0
+
+
+def test_known_pr_curve():
+    confidence = np.array([0.9, 0.8, 0.8, 0.5, 0.1])
+    correct = np.array([True, True, False, True, False])
+    curve = pr_curve(confidence, correct)
+    # thresholds 0.9, 0.8 (two frames at once), 0.5, 0.1
+    assert curve.thresholds.tolist() == [0.9, 0.8, 0.5, 0.1]
+    assert curve.precision.tolist() == pytest.approx([1.0, 2 / 3, 3 / 4, 3 / 5])
+    assert curve.recall.tolist() == pytest.approx([0.2, 0.4, 0.6, 0.6])
+    assert curve.auc == pytest.approx(0.2 * 1.0 + 0.2 * 2 / 3 + 0.2 * 3 / 4)
+    assert curve.recall_at_full_precision == pytest.approx(0.2)
+
+
+def test_pr_curve_first_decision_wrong_has_no_recall_at_full_precision():
+    curve = pr_curve(np.array([0.9, 0.5]), np.array([False, True]))
+    assert curve.recall_at_full_precision == 0.0 and curve.auc == pytest.approx(0.5 * 0.5)
+
+
+def test_correct_recall_at_n_and_oracle():
+    truth = [{1, 2}, {5}, {7}]
+    assert correct_matches(np.array([2, 4, -1]), truth).tolist() == [True, False, False]
+    rankings = np.array([[3, 1, -1], [4, 6, 5], [0, 8, 9]])
+    assert recall_at_n(rankings, truth, (1, 2, 3)) == {1: 0.0, 2: pytest.approx(1 / 3), 3: pytest.approx(2 / 3)}
+    assert oracle_bound(np.array([[1, 9], [9, 5], [0, 0]]), truth) == pytest.approx(2 / 3)
