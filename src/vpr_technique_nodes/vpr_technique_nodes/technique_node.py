@@ -24,7 +24,7 @@ PARAMETERS = [
     ("compressed", "subscribe sensor_msgs/CompressedImage instead of Image (default false)"),
     ("ballot_topic", f"where ballots go (default {BALLOT_TOPIC})"),
     ("device", "cpu or cuda[:N] for the torch techniques (default cpu)"),
-    ("cache_dir", "descriptor cache folder (default ~/.cache/vpr-ensemble/descriptors; '-' = none)"),
+    ("cache_dir", "descriptor cache folder (default ~/.cache/vpr-ensemble/descriptors; 'none' = no cache)"),
     ("name", "technique name the ballots carry (default: the technique's)"),
     ("<technique's own>", "hog: size block stride cell bins; cohog: cell bins entropy_threshold; "
                           "sad: width height patch; precomputed: matrix_path label; "
@@ -75,7 +75,7 @@ def create_node():
                     refs = load_reference(reference, reference_set)
                     self.reference_set = refs.name
                     started = time.perf_counter()
-                    cached = fit_cached(self.technique, refs.images, None if cache_dir == "" else ("" if cache_dir == "-" else cache_dir))
+                    cached = fit_cached(self.technique, refs.images, None if cache_dir == "" else ("" if cache_dir == "none" else cache_dir))
                     self.get_logger().info(
                         f"{self.technique.name}: {len(refs.images)} references of '{self.reference_set}' "
                         f"{'read from the cache' if cached else 'described'} in {time.perf_counter() - started:.2f} s")

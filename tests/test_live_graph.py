@@ -1,0 +1,136 @@
+"""The live graph across processes on the Corridor bag: player -> hog, sad, precomputed -> voter.
+
+Each test has its own ROS_DOMAIN_ID with discovery on localhost only (the `in_domain` fixture).
+"""
+from __future__ import annotations
+
+import signal
+import time
+from collections import defaultdict
+
+import numpy as np
+import pytest
+
+from helpers.graph import BAG, BALLOTS_BAG, Graph, Recorder
+from vpr_msgs_py.dataset import query_stamp_ns
+from vpr_msgs_py.stamps import stamp_to_ns
+from vpr_voter.rules import PAPER_RULES
+from vpr_voter.voting import vote_batch
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+TECHNIQUES = ["HybridNet", "hog", "sad"]  # sorted, as the voter orders ballots
+
+
+@pytest.fixture
+def graph(in_domain, tmp_path):
+    g = Graph(in_domain, tmp_path)
+    yield g
+    g.stop_all()
+
+
+def start_techniques(graph: Graph) -> None:
+    graph.technique("hog", technique="hog", reference=str(BAG), top_k=10)
+    graph.technique("sad", technique="sad", reference=str(BAG), top_k=10)
+    graph.technique("hybridnet", technique="precomputed", label="HybridNet", matrix_path=str(BALLOTS_BAG),
+                    reference_set="corridor/ref", top_k=10)
+
+
+def by_stamp(messages) -> dict[int, list]:
+    out = defaultdict(list)
+    for m in messages:
+        out[stamp_to_ns(m.header.stamp)].append(m)
+    return out
+
+
+def test_every_frame_gets_one_match_and_live_equals_offline_for_every_paper_rule(graph):
+    from vpr_msgs.msg import Ballot, PlaceMatch
+
+    frames = 30
+    topics = {f"/vpr/match/{rule}": PlaceMatch for rule in PAPER_RULES}
+    recorder = Recorder({"/vpr/ballots": Ballot, **topics})
+    try:
+        for rule in PAPER_RULES:
+            graph.voter(f"voter_{rule}", rule=rule, voters=TECHNIQUES, timeout=5.0, top_k=0, match_topic=f"/vpr/match/{rule}")
+        start_techniques(graph)
+        recorder.wait_for(lambda: recorder.node.count_subscribers("/vpr/ballots") >= 1 + len(PAPER_RULES), 60, "the voters")
+        graph.start("player", "vpr_voter.player", str(BAG), "--rate", "10", "--count", str(frames), "--wait-for", "3")
+        recorder.wait_for(lambda: all(len(recorder.get(t)) >= frames for t in topics), 120, "a match for every frame")
+        time.sleep(1.0)
+        ballots = by_stamp(recorder.get("/vpr/ballots"))
+        stamps = sorted(ballots)
+        assert stamps == [query_stamp_ns(i) for i in range(frames)]
+        ids = np.full((frames, 3, 10), -1)
+        scores = np.zeros((frames, 3, 10))
+        for f, stamp in enumerate(stamps):
+            assert sorted(b.technique for b in ballots[stamp]) == TECHNIQUES
+            for b in ballots[stamp]:
+                n = TECHNIQUES.index(b.technique)
+                ids[f, n, : len(b.ids)] = b.ids
+                scores[f, n, : len(b.scores)] = b.scores
+        for rule in PAPER_RULES:
+            matches = by_stamp(recorder.get(f"/vpr/match/{rule}"))
+            assert sorted(matches) == stamps and all(len(m) == 1 for m in matches.values())  # exactly one each
+            offline = vote_batch(rule, ids, scores)
+            for f, stamp in enumerate(stamps):
+                live = matches[stamp][0]
+                assert live.rule == rule and live.missing == [] and sorted(live.voters) == TECHNIQUES
+                assert live.reference_id == offline.winners[f], (rule, f)
+                assert live.confidence == pytest.approx(np.float32(offline.confidence[f]))
+                assert list(live.ranking) == offline.frame(f).ranking.tolist()
+    finally:
+        recorder.close()
+
+
+def set_parameter(recorder: Recorder, node: str, name: str, value: str):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    client = recorder.node.create_client(SetParameters, f"/{node}/set_parameters")
+    assert client.wait_for_service(timeout_sec=10)
+    request = SetParameters.Request(parameters=[Parameter(name=name, value=ParameterValue(
+        type=ParameterType.PARAMETER_STRING, string_value=value))])
+    future = client.call_async(request)
+    recorder.wait_for(future.done, 10, f"set_parameters on {node}")
+    return future.result().results[0]
+
+
+def test_a_killed_technique_is_named_missing_then_counted_back_in_and_the_rule_switches_at_run_time(graph):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from vpr_msgs.msg import Ballot, PlaceMatch
+
+    frames = 60
+    recorder = Recorder({"/vpr/place_match": PlaceMatch, "/vpr/ballots": Ballot, "/diagnostics": DiagnosticArray})
+    try:
+        graph.voter("voter", rule="condorcet", voters=TECHNIQUES, timeout=1.0)
+        start_techniques(graph)
+        recorder.wait_for(lambda: recorder.node.count_subscribers("/vpr/ballots") >= 2, 60, "the voter")
+        graph.start("player", "vpr_voter.player", str(BAG), "--rate", "4", "--count", str(frames), "--wait-for", "3")
+        matches = lambda: recorder.get("/vpr/place_match")  # noqa: E731
+        recorder.wait_for(lambda: len(matches()) >= 10, 60, "the first decisions")
+        graph.procs["sad"].send_signal(signal.SIGKILL)
+        graph.procs["sad"].wait()
+        recorder.wait_for(lambda: any(m.missing == ["sad"] for m in matches()), 30, "a decision without sad")
+        time.sleep(2.0)
+        graph.technique("sad", technique="sad", reference=str(BAG), top_k=10)  # restarted
+        recorder.wait_for(lambda: sum(m.missing == [] for m in matches()[-3:]) == 3 and
+                          any(m.missing == ["sad"] for m in matches()), 60, "sad counted back in")
+        rejected = set_parameter(recorder, "voter", "rule", "majority")
+        assert not rejected.successful and "valid rules: plurality, borda" in rejected.reason
+        accepted = set_parameter(recorder, "voter", "rule", "borda")
+        assert accepted.successful
+        switched_at = len(matches())
+        recorder.wait_for(lambda: len(matches()) >= frames, 120, "a match for every frame")
+        time.sleep(1.5)
+        decided = by_stamp(matches())
+        assert sorted(decided) == [query_stamp_ns(i) for i in range(frames)]
+        assert all(len(m) == 1 for m in decided.values())
+        ordered = [decided[s][0] for s in sorted(decided)]
+        assert all(m.rule == "borda" for m in ordered[switched_at + 1:])  # from the next frame on
+        assert all(m.rule == "condorcet" for m in ordered[:10])
+        outage = [m for m in ordered if m.missing == ["sad"]]
+        assert outage and all(sorted(m.voters) == ["HybridNet", "hog"] and m.reference_id >= 0 for m in outage)
+        assert ordered[-1].missing == []
+        diagnostics = [s for a in recorder.get("/diagnostics") for s in a.status if s.hardware_id == "sad"]
+        assert diagnostics and int(dict((v.key, v.value) for v in diagnostics[-1].values)["missing"]) == len(outage)
+    finally:
+        recorder.close()
