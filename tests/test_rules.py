@@ -108,11 +108,12 @@ def test_batch_equals_single_frame(rule):
     pool = 7 if rule == "kemeny" else 40
     for voters, k in [(1, 3), (3, 5), (8, 4)]:
         ids, scores = random_batch(rng, 60, voters, k, pool)
-        weights = rng.uniform(0.2, 2.0, size=voters)
-        batch = vote_batch(rule, ids, scores, weights=weights)
+        weights = rng.uniform(0.2, 2.0, size=voters) if voters != 3 else rng.integers(0, 3, size=voters)
+        tie_break = "id" if voters == 8 else "total,id"
+        batch = vote_batch(rule, ids, scores, weights=weights, tie_break=tie_break)
         for f in range(len(ids)):
             ballots = [(ids[f, i][ids[f, i] >= 0], scores[f, i][ids[f, i] >= 0]) for i in range(voters)]
-            single = vote(rule, ballots, weights=weights)
+            single = vote(rule, ballots, weights=weights, tie_break=tie_break)
             framed = batch.frame(f)
             assert single.winner == framed.winner
             assert single.confidence == framed.confidence
@@ -147,6 +148,12 @@ def test_confidence_lies_in_unit_interval(rule):
     result = vote_batch(rule, ids, scores)
     assert ((result.confidence >= 0) & (result.confidence <= 1)).all()
     assert (result.winners >= 0).all() == (ids >= 0).any(axis=(1, 2)).all()
+
+
+def test_ids_may_be_python_or_numpy_integers_but_not_floats():
+    assert vote("borda", [([np.int64(3), 1], [0.5, 0.4])]).winner == 3
+    with pytest.raises(ValueError, match="ids must be integers"):
+        vote("borda", [([3.0, 1.0], [0.5, 0.4])])
 
 
 def test_no_ranked_id_means_no_decision():

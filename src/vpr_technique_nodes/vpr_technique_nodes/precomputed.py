@@ -64,6 +64,7 @@ def load_vpr_bench_matrix(path: str | Path) -> np.ndarray:
 class Precomputed(Technique):
     matrix_path: str = ""
     label: str = "precomputed"  # the technique name its ballots carry, e.g. "NetVLAD"
+    cycle: bool = False  # map query index i to row i mod rows (for a looping player, as in the benchmark)
     matrix: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
@@ -90,6 +91,8 @@ class Precomputed(Technique):
 
     def row(self, stamp_ns: int) -> int:
         index = query_index(stamp_ns)
+        if index is not None and self.cycle:
+            index %= len(self.matrix)
         if index is None or index >= len(self.matrix):
             raise TechniqueError(
                 f"precomputed: stamp {stamp_ns} ns maps to no query row of {self.matrix_path} "

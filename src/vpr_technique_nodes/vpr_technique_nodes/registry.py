@@ -41,7 +41,7 @@ TECHNIQUES: dict[str, tuple[Callable[..., Technique], dict[str, Any]]] = {
     "hog": (_hog, {"size": 512, "block": 16, "stride": 8, "cell": 16, "bins": 9}),
     "cohog": (_cohog, {"cell": 16, "bins": 8, "entropy_threshold": 0.4}),
     "sad": (_sad, {"width": 32, "height": 24, "patch": 8}),
-    "precomputed": (_precomputed, {"matrix_path": "", "label": "precomputed"}),
+    "precomputed": (_precomputed, {"matrix_path": "", "label": "precomputed", "cycle": False}),
     "alexnet": (_alexnet, {"weights": "", "device": "cpu", "width": 1}),
     "netvlad": (_netvlad, {"weights": "", "device": "cpu", "width": 1, "clusters": 64}),
 }

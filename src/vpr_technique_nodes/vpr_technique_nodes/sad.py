@@ -20,7 +20,7 @@ class Sad(Technique):
     width: int = 32
     height: int = 24
     patch: int = 8
-    chunk: int = 4096  # references compared per step (bounds the temporary array)
+    chunk: int = 256  # references compared per step (keeps the temporary array in cache)
 
     def __post_init__(self) -> None:
         self.name = "sad"

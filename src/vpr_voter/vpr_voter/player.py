@@ -49,7 +49,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--wait-timeout", type=float, default=120.0)
     parser.add_argument("--first", type=int, default=0, help="first frame to play")
     parser.add_argument("--count", type=int, default=0, help="frames to play (default: all)")
-    parser.add_argument("--loop", action="store_true", help="play again from the start until stopped (stamps repeat)")
+    parser.add_argument("--loop", action="store_true",
+                        help="play again from the start; each pass adds one pass's length to the stamps")
+    parser.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (with --loop)")
     args = parser.parse_args(remove_ros_args(argv)[1:])
     try:
         frames = query_frames(args.bag)
@@ -73,10 +75,14 @@ def main(argv: list[str] | None = None) -> int:
         period = 1.0 / args.rate if args.rate > 0 else 0.0
         start = time.monotonic()
         played = 0
+        span = frames[-1][0] - frames[0][0] + (frames[1][0] - frames[0][0] if len(frames) > 1 else 1)
+        passes = 0
         while True:
             for stamp_ns, frame_id, image in frames:
+                if args.duration and time.monotonic() - start >= args.duration:
+                    break
                 msg = Image()
-                msg.header.stamp.sec, msg.header.stamp.nanosec = ns_to_stamp(stamp_ns)
+                msg.header.stamp.sec, msg.header.stamp.nanosec = ns_to_stamp(stamp_ns + passes * span)
                 msg.header.frame_id = frame_id
                 msg.encoding, msg.height, msg.width, msg.step, data = encode_rgb8(image)
                 msg.data = data.tobytes()
@@ -85,7 +91,8 @@ def main(argv: list[str] | None = None) -> int:
                     time.sleep(wait)
                 publisher.publish(msg)
                 played += 1
-            if not args.loop:
+            passes += 1
+            if not args.loop or (args.duration and time.monotonic() - start >= args.duration):
                 break
         node.get_logger().info(f"played {played} frames from {args.bag}")
         time.sleep(0.5)

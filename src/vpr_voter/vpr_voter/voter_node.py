@@ -81,7 +81,7 @@ def create_node():
             record = self.declare_parameter("record", "").value
             self.record = open(record, "a") if record else None
             self.sync = Synchroniser(config)
-            self.latencies: deque[float] = deque(maxlen=1000)
+            self.latencies: deque[float] = deque(maxlen=200_000)  # seconds from a frame's last ballot to its publish
             self.poses = self.load_poses(reference)
             reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
             self.publisher = self.create_publisher(PlaceMatch, match_topic, reliable)
@@ -163,7 +163,8 @@ def create_node():
             msg.ranking_scores = [float(s) for s in result.scores[:keep]]
             msg.decision_latency = float(time.monotonic() - decision.first_arrival)
             self.publisher.publish(msg)
-            self.latencies.append(time.monotonic() - decision.last_arrival if decision.complete else 0.0)
+            if decision.complete:  # a timed-out frame waited on purpose; its latency is the timeout's
+                self.latencies.append(time.monotonic() - decision.last_arrival)
             if self.pose_publisher is not None and 0 <= result.winner < len(self.poses) and self.poses[result.winner]:
                 self.publish_pose(msg.header, self.poses[result.winner], result.confidence)
             if self.record:
@@ -206,7 +207,9 @@ def create_node():
                             KeyValue(key="evicted", value=str(self.sync.frames["evicted"])),
                             KeyValue(key="pending", value=str(len(self.sync.pending))),
                             KeyValue(key="latency_p50_ms", value=f"{np.percentile(lat, 50) * 1e3:.3f}"),
-                            KeyValue(key="latency_p99_ms", value=f"{np.percentile(lat, 99) * 1e3:.3f}")]
+                            KeyValue(key="latency_p99_ms", value=f"{np.percentile(lat, 99) * 1e3:.3f}"),
+                            KeyValue(key="latency_max_ms", value=f"{lat.max() * 1e3:.3f}"),
+                            KeyValue(key="latency_samples", value=str(len(self.latencies)))]
             array.status.append(voter)
             self.diagnostics.publish(array)
 

@@ -15,7 +15,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from vpr_voter.profile import Profile, build_profile, profile_from_ballots
+from vpr_voter import single_frame
+from vpr_voter.profile import Profile, build_profile, parse_tie_break, profile_from_ballots
 from vpr_voter.result import NO_DECISION, BatchResult, VoteResult
 from vpr_voter.rules import RULES, get_rule
 from vpr_voter.rules.base import rounded
@@ -57,8 +58,12 @@ def vote(
     tie_break: str | Sequence[str] | None = None,
     **options: Any,
 ) -> VoteResult:
-    """One frame: `ballots` is a sequence of (ids best first, scores) pairs, one per voter."""
+    """One frame: `ballots` is a sequence of (ids best first, scores) pairs, one per voter.
+
+    The paper's five rules take a plain-Python fast path (`single_frame`) with the same answers."""
     get_rule(rule)
+    if rule in single_frame.RULE_FUNCTIONS and not options:
+        return single_frame.RULE_FUNCTIONS[rule](single_frame.Frame(ballots, weights, parse_tie_break(tie_break)))
     return vote_profile(rule, profile_from_ballots(ballots, weights, tie_break), **options).frame(0)
 
 
