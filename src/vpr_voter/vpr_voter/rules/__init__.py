@@ -11,22 +11,22 @@ from vpr_voter.rules.base import Rule, RuleScores
 _ENTRIES = [
     Rule("plurality", positional.plurality,
          "Hard voting: the candidate ranked first by the most (weighted) voters wins.",
-         "winner's first preferences / W", "Waheed et al. 2022, Sec. III-A", paper=True),
+         "winner's first preferences / W", "Waheed et al., Employing universal voting schemes for improved VPR", paper=True),
     Rule("borda", positional.borda,
          "Place j (from 0) of a K-long ballot gives K - j points, unranked 0; most points wins.",
-         "winner's points / sum_i w_i K_i (1 when every voter ranks it first)", "Borda 1781; Waheed et al. 2022", paper=True),
+         "winner's points / sum_i w_i K_i (1 when every voter ranks it first)", "Borda 1781; Waheed et al.", paper=True),
     Rule("condorcet", pairwise.condorcet,
          "The Condorcet winner (beats every other candidate head to head) when one exists; otherwise "
          "the most head-to-head wins (Copeland 1 / 0.5 / 0), ties by the sum of pairwise margins.",
-         "winner's Copeland points / (C - 1)", "Condorcet 1785; Waheed et al. 2022", paper=True),
+         "winner's Copeland points / (C - 1)", "Condorcet 1785; Waheed et al.", paper=True),
     Rule("contingent", runoff.contingent,
          "A majority of first preferences wins; otherwise all but the two leaders are eliminated at once "
          "and ballots transfer to the finalist they rank higher.",
-         "winner's share of the non-exhausted ballots in the deciding round", "Waheed et al. 2022", paper=True),
+         "winner's share of the non-exhausted ballots in the deciding round", "Waheed et al.", paper=True),
     Rule("irv", runoff.irv,
          "Instant-runoff: eliminate the candidate with the fewest first preferences, one at a time, "
          "transferring ballots, until one holds a majority of the non-exhausted ballots.",
-         "winner's share of the non-exhausted ballots in the final round", "Hare 1859; Waheed et al. 2022", paper=True),
+         "winner's share of the non-exhausted ballots in the final round", "Hare 1859; Waheed et al.", paper=True),
     Rule("soft", score_fusion.soft,
          "Soft voting: each ballot's scores become probabilities over its ids; the summed probability wins.",
          "winner's summed probability / W", "Kittler et al., PAMI 1998"),
@@ -40,9 +40,9 @@ _ENTRIES = [
          "Beat-path: a ranks above b when a's strongest path of positive margins to b beats b's to a.",
          "winner's Copeland points / (C - 1)", "Schulze, Soc. Choice Welf. 2011"),
     Rule("ranked_pairs", pairwise.ranked_pairs,
-         "Lock head-to-head wins from the largest margin down, skipping any that closes a cycle; the "
-         "undefeated candidate wins.",
-         "winner's Copeland points / (C - 1)", "Tideman, Soc. Choice Welf. 1987"),
+         "Lock the pairs (a, b) with margin >= 0 from the largest margin down (equal margins in tie-break "
+         "order), skipping any that closes a cycle; the top of the locked order wins.",
+         "winner's Copeland points / (C - 1)", "Tideman, Soc. Choice Welf. 1987; Zavist & Tideman 1989"),
     Rule("kemeny", pairwise.kemeny,
          f"The ranking agreeing with the most pairwise preferences wins (exact; at most "
          f"{pairwise.KEMENY_MAX_CANDIDATES} candidates per majority cycle).",
