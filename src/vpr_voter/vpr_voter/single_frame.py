@@ -7,6 +7,7 @@ so its answers equal the batch API's; `tests/test_rules.py` checks that on rando
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 from typing import Sequence
 
 import numpy as np
@@ -15,80 +16,176 @@ from vpr_voter.profile import SCORE_DECIMALS, check_weights
 from vpr_voter.result import NO_DECISION, VoteResult
 
 FAST_RULES = ("plurality", "borda", "condorcet", "contingent", "irv")
+_SCALE = 10.0**SCORE_DECIMALS
+_EMPTY_IDS = np.zeros(0, np.int64)
+_EMPTY_SCORES = np.zeros(0)
+
+
+def _round(x: float) -> float:
+    """x rounded to SCORE_DECIMALS exactly as numpy rounds (scale, round half to even, unscale)."""
+    return round(x * _SCALE) / _SCALE
+
+
+def _weights(weights, voters: int) -> list[float]:
+    if weights is None:
+        return [1.0] * voters
+    if isinstance(weights, (list, tuple)) and len(weights) == voters and all(
+            type(w) in (int, float) and 0 <= w < math.inf for w in weights):
+        return [float(w) for w in weights]
+    return check_weights(weights, voters).tolist()
+
+
+def _ballot_arrays(ballots) -> tuple[list[int], list[np.ndarray], list[np.ndarray]]:
+    """The non-empty ballots as (voter index, ids, scores); ValueError for ids and scores of
+    different lengths and for ids that are not integers."""
+    voters, id_arrays, score_arrays = [], [], []
+    for i, (ids, scores) in enumerate(ballots):
+        ids = np.asarray(ids)
+        if len(ids) != len(scores):
+            raise ValueError(f"ballot {i} has {len(ids)} ids but {len(scores)} scores; they must have the same length")
+        if len(ids) == 0:
+            continue
+        if ids.dtype.kind not in "iu":
+            raise ValueError(f"ids must be integers, got {ids.dtype} in ballot {i}")
+        voters.append(i)
+        id_arrays.append(ids)
+        score_arrays.append(scores)
+    return voters, id_arrays, score_arrays
+
+
+def _check_slots(flat: np.ndarray, scores: np.ndarray, voter: np.ndarray, voters: list[int]) -> None:
+    """ValueError for NaN or infinite scores, negative ids and an id ranked twice by one voter."""
+    if not np.isfinite(scores).all():
+        raise ValueError("scores must be finite: a ballot has a NaN or infinite score")
+    if flat.min() < 0:
+        i = voters[int(voter[np.argmax(flat < 0)])]
+        raise ValueError(f"negative reference ids {flat[(flat < 0) & (voter == voter[np.argmax(flat < 0)])].tolist()} "
+                         f"in ballot {i}: ids must be >= 0")
+    span = int(flat.max()) + 1
+    keyed = np.sort(flat + voter * span)
+    duplicate = np.flatnonzero(keyed[1:] == keyed[:-1])
+    if len(duplicate):
+        i = voters[int(keyed[duplicate[0]] // span)]
+        raise ValueError(f"duplicate ids within a ballot (frame 0, voter {i}): each id may be ranked once")
+
+
+def _relabel(flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(candidates ascending, label of each slot): np.unique(flat, return_inverse=True), faster for
+    the small id ranges of one frame."""
+    top = int(flat.max())
+    if top > 64 * len(flat) + 4096:
+        return np.unique(flat, return_inverse=True)
+    seen = np.zeros(top + 1, dtype=bool)
+    seen[flat] = True
+    candidates = np.flatnonzero(seen)
+    lookup = np.empty(top + 1, dtype=np.intp)
+    lookup[candidates] = np.arange(len(candidates))
+    return candidates, lookup[flat]
+
+
+@lru_cache(maxsize=256)
+def _pairs(voters: int, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Slot indices (upper, lower) of every pair of places j < l in `voters` ballots of length k,
+    and each pair's voter."""
+    upper, lower = np.triu_indices(k, 1)
+    base = np.arange(voters)[:, None] * k
+    return (base + upper).ravel(), (base + lower).ravel(), np.repeat(np.arange(voters), len(upper))
 
 
 class Frame:
-    """One frame's ballots as candidate labels (0..C-1 in ascending id order) per voter."""
+    """One frame's ballots with candidate labels 0..C-1 in ascending id order.
 
-    __slots__ = ("ids", "labels", "weights", "order", "priority", "voting_weight", "all_weight")
+    Only voters with a positive weight and a non-empty ballot are kept: slot arrays `label`,
+    `voter`, `place` (0 = first) over their concatenated ballots, `weights` per kept voter. The
+    candidates (`ids`) are the union of their ids; `priority` is each label's tie-break position."""
+
+    __slots__ = ("ids", "label", "voter", "place", "lengths", "starts", "weights", "slot_weight", "priority",
+                 "order", "voting_weight", "all_weight", "integral", "_lists")
 
     def __init__(self, ballots: Sequence[tuple[Sequence[int], Sequence[float]]], weights, chain: tuple[str, ...]):
         if len(ballots) == 0:
             raise ValueError("no ballots: a vote needs at least one ballot")
-        w = [1.0] * len(ballots) if weights is None else check_weights(weights, len(ballots)).tolist()
-        raw = []
-        for i, (ids, scores) in enumerate(ballots):
-            ids = ids.tolist() if hasattr(ids, "tolist") else list(ids)
-            scores = scores.tolist() if hasattr(scores, "tolist") else list(scores)
-            if len(ids) != len(scores):
-                raise ValueError(f"ballot {i} has {len(ids)} ids but {len(scores)} scores; they must have the same length")
-            if not all(type(c) is int for c in ids):
-                if not all(isinstance(c, (int, np.integer)) and not isinstance(c, bool) for c in ids):
-                    bad = next(c for c in ids if not isinstance(c, (int, np.integer)))
-                    raise ValueError(f"ids must be integers, got {type(bad).__name__} in ballot {i}")
-                ids = [int(c) for c in ids]
-            for c in ids:
-                if c < 0:
-                    raise ValueError(f"negative reference ids [{c}]: ids must be >= 0")
-            if len(set(ids)) != len(ids):
-                raise ValueError(f"duplicate ids within a ballot (frame 0, voter {i}): each id may be ranked once")
-            for s in scores:
-                if not math.isfinite(s):
-                    raise ValueError("scores must be finite: a ballot has a NaN or infinite score")
-            raw.append((ids, scores) if w[i] > 0 else ([], []))
+        w = _weights(weights, len(ballots))
+        voters, id_arrays, score_arrays = _ballot_arrays(ballots)
         self.all_weight = sum(w)
-        self.ids = sorted({c for ids, _ in raw for c in ids})
-        index = {c: n for n, c in enumerate(self.ids)}
-        self.labels = [[index[c] for c in ids] for ids, _ in raw]
-        self.weights = w
-        self.voting_weight = sum(wi for wi, (ids, _) in zip(w, raw) if ids)
-        total = [0.0] * len(self.ids)
-        for wi, (ids, scores), labels in zip(w, raw, self.labels):
-            if ids:
-                lo, hi = min(scores), max(scores)
-                span = hi - lo
-                for c, s in zip(labels, scores):
-                    total[c] += wi * ((s - lo) / span if span > 0 else 1.0)
+        self.integral = all(x == int(x) for x in w)
+        self._lists = None
+        if voters:
+            lengths = np.array([len(a) for a in id_arrays])
+            flat = np.concatenate(id_arrays).astype(np.int64, copy=False)
+            scores = np.concatenate(score_arrays).astype(np.float64, copy=False)
+            voter = np.repeat(np.arange(len(voters)), lengths)
+            _check_slots(flat, scores, voter, voters)
+            if min(w[i] for i in voters) == 0:  # a voter of weight 0 casts no vote
+                keep = np.array([w[i] > 0 for i in voters])
+                voters = [i for i in voters if w[i] > 0]
+                lengths = lengths[keep]
+                flat, scores = flat[keep[voter]], scores[keep[voter]]
+                voter = np.repeat(np.arange(len(voters)), lengths)
+        self.weights = np.array([w[i] for i in voters])
+        self.voting_weight = float(self.weights.sum())
+        if not voters:
+            self.ids = _EMPTY_IDS
+            return
+        self.lengths = lengths
+        self.starts = np.cumsum(lengths) - lengths
+        self.voter = voter
+        self.place = np.arange(len(flat)) - self.starts[voter]
+        self.slot_weight = self.weights[voter]
+        ids, self.label = _relabel(flat)
+        self.ids = ids.astype(np.int64, copy=False)
+        count = len(self.ids)
         if chain[0] == "total":
-            self.order = sorted(range(len(self.ids)), key=lambda c: (-round(total[c], SCORE_DECIMALS), self.ids[c]))
+            lo = np.minimum.reduceat(scores, self.starts)
+            spread = np.maximum.reduceat(scores, self.starts) - lo
+            flat_spread = spread[self.voter]
+            norm = np.ones(len(flat))
+            np.divide(scores - lo[self.voter], flat_spread, out=norm, where=flat_spread > 0)
+            total = np.bincount(self.label, weights=self.slot_weight * norm, minlength=count)
+            self.order = np.argsort(-np.round(total, SCORE_DECIMALS), kind="stable")  # ties: ascending id
+            self.priority = np.empty(count, dtype=np.intp)
+            self.priority[self.order] = np.arange(count)
         else:
-            self.order = list(range(len(self.ids)))
-        self.priority = [0] * len(self.ids)
-        for position, c in enumerate(self.order):
-            self.priority[c] = position
+            self.order = self.priority = np.arange(count)
 
-    def result(self, rule: str, score: list[float], confidence: float) -> VoteResult:
-        if not self.ids:
-            return VoteResult(rule, NO_DECISION, 0.0, np.zeros(0, np.int64), np.zeros(0))
-        key = [round(s, SCORE_DECIMALS) for s in score]
-        ranked = sorted(range(len(self.ids)), key=lambda c: (-key[c], self.priority[c]))
-        confidence = round(min(max(confidence, 0.0), 1.0), SCORE_DECIMALS)
-        return VoteResult(rule, self.ids[ranked[0]], confidence, np.array([self.ids[c] for c in ranked], np.int64),
-                          np.array([key[c] for c in ranked]))
+    @property
+    def labels(self) -> list[list[int]]:
+        """Each kept voter's ballot as candidate labels, best first."""
+        if self._lists is None:
+            flat = self.label.tolist()
+            self._lists = [flat[s:s + n] for s, n in zip(self.starts.tolist(), self.lengths.tolist())]
+        return self._lists
 
-    def best(self, score: list[float], among) -> int:
-        return min(among, key=lambda c: (-round(score[c], SCORE_DECIMALS), self.priority[c]))
+    def empty(self, rule: str) -> VoteResult:
+        return VoteResult(rule, NO_DECISION, 0.0, _EMPTY_IDS, _EMPTY_SCORES)
 
-    def first_preferences(self, active: set[int] | None) -> tuple[list[float], float]:
-        counts = [0.0] * len(self.ids)
+    def result(self, rule: str, score: np.ndarray, confidence: float) -> VoteResult:
+        """Rank every candidate by (rounded score, tie-break) and package the outcome."""
+        key = np.round(score, SCORE_DECIMALS)
+        ranked = np.lexsort((self.priority, -key))
+        confidence = _round(min(max(confidence, 0.0), 1.0))
+        return VoteResult(rule, int(self.ids[ranked[0]]), confidence, self.ids[ranked], key[ranked])
+
+    def best(self, key: dict[int, float], among) -> int:
+        """The label in `among` with the highest rounded key (missing = 0), ties by priority."""
+        priority = self.priority
+        return min(among, key=lambda c: (-key.get(c, 0.0), priority[c]))
+
+    def first_preferences(self, active) -> tuple[dict[int, float], float]:
+        """Weight of the voters whose highest-ranked active candidate is each label (only labels
+        with some), and the weight of the ballots still continuing."""
+        counts: dict[int, float] = {}
         continuing = 0.0
-        for wi, labels in zip(self.weights, self.labels):
+        for wi, labels in zip(self.weights.tolist(), self.labels):
             for c in labels:
                 if active is None or c in active:
-                    counts[c] += wi
+                    counts[c] = counts.get(c, 0.0) + wi
                     continuing += wi
                     break
         return counts, continuing
+
+    def rounded(self, counts: dict[int, float]) -> dict[int, float]:
+        return counts if self.integral else {c: _round(v) for c, v in counts.items()}
 
 
 def ratio(num: float, den: float) -> float:
@@ -96,85 +193,133 @@ def ratio(num: float, den: float) -> float:
 
 
 def plurality(f: Frame) -> VoteResult:
-    counts, _ = f.first_preferences(None)
-    return f.result("plurality", counts, ratio(max(counts, default=0.0), f.voting_weight))
+    if not len(f.ids):
+        return f.empty("plurality")
+    counts = np.bincount(f.label[f.starts], weights=f.weights, minlength=len(f.ids))
+    return f.result("plurality", counts, ratio(counts.max(), f.voting_weight))
 
 
 def borda(f: Frame) -> VoteResult:
-    points = [0.0] * len(f.ids)
-    maximum = 0.0
-    for wi, labels in zip(f.weights, f.labels):
-        k = len(labels)
-        maximum += wi * k
-        for j, c in enumerate(labels):
-            points[c] += wi * (k - j)
-    return f.result("borda", points, ratio(max(points, default=0.0), maximum))
+    if not len(f.ids):
+        return f.empty("borda")
+    points = np.bincount(f.label, weights=f.slot_weight * (f.lengths[f.voter] - f.place), minlength=len(f.ids))
+    return f.result("borda", points, ratio(points.max(), float(f.weights @ f.lengths)))
+
+
+def _margins(f: Frame) -> np.ndarray:
+    """M[a, b] = X[a, b] - X[b, a] with X[a, b] = s[a] + B[a, b]: s[a] the weight of the voters
+    ranking a, B[a, b] of those ranking both, a above b (ranked beats unranked)."""
+    c = len(f.ids)
+    k = int(f.lengths[0])
+    if (f.lengths == k).all():  # equal lengths: every ballot's pairs of places in one array
+        upper, lower, pair_voter = _pairs(len(f.lengths), k)
+        flat = f.label[upper] * c + f.label[lower]
+        pair_weights = f.weights[pair_voter]
+    else:
+        flat, pair_weights = [], []
+        for wi, labels in zip(f.weights.tolist(), f.labels):
+            for j, a in enumerate(labels):
+                for b in labels[j + 1:]:
+                    flat.append(a * c + b)
+                    pair_weights.append(wi)
+    x = np.bincount(flat, weights=pair_weights, minlength=c * c).reshape(c, c) if len(flat) else np.zeros((c, c))
+    x += np.bincount(f.label, weights=f.slot_weight, minlength=c)[:, None]
+    m = x - x.T
+    return m if f.integral else np.round(m, SCORE_DECIMALS)
 
 
 def condorcet(f: Frame) -> VoteResult:
     c = len(f.ids)
     if c == 0:
-        return f.result("condorcet", [], 0.0)
-    s = np.zeros(c)
-    flat, weight = [], []
-    for wi, labels in zip(f.weights, f.labels):
-        for j, a in enumerate(labels):
-            s[a] += wi
-            for b in labels[j + 1:]:
-                flat.append(a * c + b)
-                weight.append(wi)
-    above = np.bincount(flat, weights=weight, minlength=c * c).reshape(c, c) if flat else np.zeros((c, c))
-    m = s[:, None] - s[None, :] + above - above.T
-    if any(w != round(w) for w in f.weights):
-        m = np.round(m, SCORE_DECIMALS)
-    copeland = (m > 0).sum(axis=1) + 0.5 * ((m == 0).sum(axis=1) - 1)
+        return f.empty("condorcet")
+    m = _margins(f)
+    copeland = 0.5 * (np.sign(m).sum(axis=1) + (c - 1))  # wins + ties / 2: (C - 1 + wins - losses) / 2
     score = copeland + m.sum(axis=1) / (4.0 * c * max(f.all_weight, 1.0) + 2.0)
-    score_list = score.tolist()
-    winner = f.best(score_list, range(c))
-    return f.result("condorcet", score_list, copeland[winner] / (c - 1) if c > 1 else 1.0)
+    result = f.result("condorcet", score, 0.0)
+    winner = int(np.searchsorted(f.ids, result.winner))
+    confidence = _round(min(max(copeland[winner] / (c - 1) if c > 1 else 1.0, 0.0), 1.0))
+    return VoteResult("condorcet", result.winner, confidence, result.ranking, result.scores)
 
 
 def irv(f: Frame) -> VoteResult:
+    """Rounds of first preferences among the active candidates: candidates with none are all
+    eliminated at once, otherwise the one with the fewest (the last in tie-break order). Only the
+    ballots headed by an eliminated candidate move to their next active one."""
+    if not len(f.ids):
+        return f.empty("irv")
+    labels, weights, priority = f.labels, f.weights.tolist(), f.priority.tolist()
     active = set(range(len(f.ids)))
-    score = [0.0] * len(f.ids)
+    head = [0] * len(labels)  # each ballot's place of its highest-ranked active candidate
+    holders: dict[int, list[int]] = {}  # candidate -> the ballots it heads, in voter order
+    for v, ballot in enumerate(labels):
+        holders.setdefault(ballot[0], []).append(v)
+    counts = {c: sum(weights[v] for v in vs) for c, vs in holders.items()}
+    continuing = sum(weights)
+    score = np.zeros(len(f.ids))
     confidence = 0.0
     round_no = 0
     while active:
         round_no += 1
-        counts, continuing = f.first_preferences(active)
-        leader = f.best(counts, active)
-        if round(counts[leader], SCORE_DECIMALS) > round(continuing / 2, SCORE_DECIMALS):
-            for c in active:
-                score[c] = round_no + 1.0 + counts[c] / (continuing + 1.0)
-            confidence = ratio(counts[leader], continuing)
-            break
-        zero = [c for c in active if round(counts[c], SCORE_DECIMALS) == 0]
-        removed = zero or [max((c for c in active if round(counts[c], SCORE_DECIMALS) ==
-                                min(round(counts[x], SCORE_DECIMALS) for x in active)), key=lambda c: f.priority[c])]
-        for c in removed:
-            score[c] = float(round_no)
-            active.discard(c)
+        key = f.rounded(counts)
+        positive = [c for c, x in key.items() if x > 0]
+        if positive:
+            leader = min(positive, key=lambda c: (-key[c], priority[c]))
+            if key[leader] > _round(continuing / 2):
+                score[list(active)] = round_no + 1.0
+                for c, x in counts.items():
+                    score[c] = round_no + 1.0 + x / (continuing + 1.0)
+                confidence = ratio(counts[leader], continuing)
+                break
+        removed = active.difference(positive)
+        if not removed:
+            fewest = min(key.values())
+            removed = {max((c for c in active if key[c] == fewest), key=priority.__getitem__)}
+        score[list(removed)] = float(round_no)
+        active -= removed
+        gained, exhausted = set(), False
+        for e in removed.intersection(holders):  # candidates that head no ballot move none
+            del counts[e]
+            for v in holders.pop(e):
+                ballot, j = labels[v], head[v] + 1
+                while j < len(ballot) and ballot[j] not in active:
+                    j += 1
+                head[v] = j
+                if j < len(ballot):
+                    holders.setdefault(ballot[j], []).append(v)
+                    gained.add(ballot[j])
+                else:
+                    exhausted = True
+        for c in gained:  # sums in voter order, as a count from scratch would add them
+            holders[c].sort()
+            counts[c] = sum(weights[v] for v in holders[c])
+        if exhausted:
+            continuing = sum(weights[v] for v, ballot in enumerate(labels) if head[v] < len(ballot))
     return f.result("irv", score, confidence)
 
 
 def contingent(f: Frame) -> VoteResult:
+    if not len(f.ids):
+        return f.empty("contingent")
     counts, continuing = f.first_preferences(None)
-    if not f.ids:
-        return f.result("contingent", [], 0.0)
-    candidates = range(len(f.ids))
-    leader = f.best(counts, candidates)
-    score = [x / (continuing + 1.0) for x in counts]
-    if round(counts[leader], SCORE_DECIMALS) > round(continuing / 2, SCORE_DECIMALS):
-        return f.result("contingent", score, ratio(counts[leader], continuing))
-    finalists = {leader}
-    rest = [c for c in candidates if c != leader]
-    if rest:
-        finalists.add(f.best(counts, rest))
-    final, final_continuing = f.first_preferences(finalists)
-    for c in finalists:
-        score[c] = 1.0 + final[c] / (final_continuing + 1.0)
-    winner = f.best(final, finalists)
-    return f.result("contingent", score, ratio(final[winner], final_continuing))
+    key = f.rounded(counts)
+    positive = [c for c, v in key.items() if v > 0]
+    leader = f.best(key, positive or f.order[:1].tolist())
+    score = np.zeros(len(f.ids))
+    for c, v in counts.items():
+        score[c] = v / (continuing + 1.0)
+    if key.get(leader, 0.0) > _round(continuing / 2):
+        confidence = ratio(counts[leader], continuing)
+    else:
+        finalists = {leader}
+        rest = [c for c in positive if c != leader] or [c for c in f.order[:2].tolist() if c != leader]
+        if rest:
+            finalists.add(f.best(key, rest))
+        final, final_continuing = f.first_preferences(finalists)
+        for c in finalists:
+            score[c] = 1.0 + final.get(c, 0.0) / (final_continuing + 1.0)
+        winner = f.best(f.rounded(final), finalists)
+        confidence = ratio(final.get(winner, 0.0), final_continuing)
+    return f.result("contingent", score, confidence)
 
 
 RULE_FUNCTIONS = {"plurality": plurality, "borda": borda, "condorcet": condorcet, "contingent": contingent, "irv": irv}
