@@ -103,6 +103,8 @@ def main() -> None:
           f"max {v.get('latency_max_ms')} ms over {v.get('latency_samples')} complete frames")
     print(f"voter CPU: first 10 s {cpu(first):.1f}%, last 10 s {cpu(last):.1f}% of one core")
     print(f"voter RSS: start {active[0][2]:.1f} MiB, after 10 s {first[-1][2]:.1f} MiB, end {active[-1][2]:.1f} MiB")
+    every = [s[2] for s in active if round(s[0] - active[0][0]) % 10 == 0]
+    print("voter RSS every 10 s (MiB): " + " ".join(f"{r:.1f}" for r in every))
     node.destroy_node()
     rclpy.shutdown()
 

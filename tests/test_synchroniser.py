@@ -98,3 +98,18 @@ def test_a_stopped_technique_is_missing_then_counted_back_in():
 def test_invalid_configuration_is_refused():
     with pytest.raises(ValueError, match="min_voters"):
         SyncConfig(min_voters=0)
+
+
+def test_latency_window_keeps_the_last_samples_in_fixed_memory():
+    from vpr_voter.latency import LatencyWindow
+
+    window = LatencyWindow(4)
+    assert window.percentile(99) == 0.0 and len(window) == 0
+    for seconds in [0.010, 0.001, 0.002, 0.003, 0.004, 0.005]:
+        window.add(seconds)
+    assert window.count == 6 and len(window) == 4
+    assert window.maximum == 0.010  # over the whole run
+    assert window.percentile(50) == np.percentile([0.002, 0.003, 0.004, 0.005], 50)  # the last four only
+    assert window.percentile(100) == 0.005
+    with pytest.raises(ValueError, match="at least one sample"):
+        LatencyWindow(0)

@@ -255,7 +255,7 @@ def irv(f: Frame) -> VoteResult:
         holders.setdefault(ballot[0], []).append(v)
     counts = {c: sum(weights[v] for v in vs) for c, vs in holders.items()}
     continuing = sum(weights)
-    score = np.zeros(len(f.ids))
+    score = [0.0] * len(f.ids)
     confidence = 0.0
     round_no = 0
     while active:
@@ -265,16 +265,16 @@ def irv(f: Frame) -> VoteResult:
         if positive:
             leader = min(positive, key=lambda c: (-key[c], priority[c]))
             if key[leader] > _round(continuing / 2):
-                score[list(active)] = round_no + 1.0
-                for c, x in counts.items():
-                    score[c] = round_no + 1.0 + x / (continuing + 1.0)
+                for c in active:
+                    score[c] = round_no + 1.0 + counts.get(c, 0.0) / (continuing + 1.0)
                 confidence = ratio(counts[leader], continuing)
                 break
         removed = active.difference(positive)
         if not removed:
             fewest = min(key.values())
             removed = {max((c for c in active if key[c] == fewest), key=priority.__getitem__)}
-        score[list(removed)] = float(round_no)
+        for c in removed:
+            score[c] = float(round_no)
         active -= removed
         gained, exhausted = set(), False
         for e in removed.intersection(holders):  # candidates that head no ballot move none
@@ -294,7 +294,7 @@ def irv(f: Frame) -> VoteResult:
             counts[c] = sum(weights[v] for v in holders[c])
         if exhausted:
             continuing = sum(weights[v] for v, ballot in enumerate(labels) if head[v] < len(ballot))
-    return f.result("irv", score, confidence)
+    return f.result("irv", np.array(score), confidence)
 
 
 def contingent(f: Frame) -> VoteResult:

@@ -12,12 +12,12 @@ from __future__ import annotations
 import json
 import sys
 import time
-from collections import deque
 
 import numpy as np
 
 from vpr_msgs_py.dataset import BALLOT_TOPIC, MATCH_TOPIC
 from vpr_msgs_py.node_main import run_node
+from vpr_voter.latency import LatencyWindow
 
 PARAMETERS = [
     ("rule", "voting rule (default condorcet); see README for the list"),
@@ -81,7 +81,7 @@ def create_node():
             record = self.declare_parameter("record", "").value
             self.record = open(record, "a") if record else None
             self.sync = Synchroniser(config)
-            self.latencies: deque[float] = deque(maxlen=200_000)  # seconds from a frame's last ballot to its publish
+            self.latencies = LatencyWindow(10_000)  # seconds from a frame's last ballot to its publish
             self.poses = self.load_poses(reference)
             reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
             self.publisher = self.create_publisher(PlaceMatch, match_topic, reliable)
@@ -164,7 +164,7 @@ def create_node():
             msg.decision_latency = float(time.monotonic() - decision.first_arrival)
             self.publisher.publish(msg)
             if decision.complete:  # a timed-out frame waited on purpose; its latency is the timeout's
-                self.latencies.append(time.monotonic() - decision.last_arrival)
+                self.latencies.add(time.monotonic() - decision.last_arrival)
             if self.pose_publisher is not None and 0 <= result.winner < len(self.poses) and self.poses[result.winner]:
                 self.publish_pose(msg.header, self.poses[result.winner], result.confidence)
             if self.record:
@@ -199,17 +199,17 @@ def create_node():
                 status.values = [KeyValue(key=k, value=str(counts[k])) for k in
                                  ("received", "missing", "late", "duplicate", "wrong_reference_set", "malformed")]
                 array.status.append(status)
-            lat = np.array(self.latencies) if self.latencies else np.zeros(1)
             voter = DiagnosticStatus(name="vpr_voter: decisions", hardware_id="voter", level=DiagnosticStatus.OK,
                                      message=f"rule {self.rule}")
             voter.values = [KeyValue(key="decided", value=str(self.sync.frames["decided"])),
                             KeyValue(key="dropped", value=str(self.sync.frames["dropped"])),
                             KeyValue(key="evicted", value=str(self.sync.frames["evicted"])),
                             KeyValue(key="pending", value=str(len(self.sync.pending))),
-                            KeyValue(key="latency_p50_ms", value=f"{np.percentile(lat, 50) * 1e3:.3f}"),
-                            KeyValue(key="latency_p99_ms", value=f"{np.percentile(lat, 99) * 1e3:.3f}"),
-                            KeyValue(key="latency_max_ms", value=f"{lat.max() * 1e3:.3f}"),
-                            KeyValue(key="latency_samples", value=str(len(self.latencies)))]
+                            KeyValue(key="latency_p50_ms", value=f"{self.latencies.percentile(50) * 1e3:.3f}"),
+                            KeyValue(key="latency_p99_ms", value=f"{self.latencies.percentile(99) * 1e3:.3f}"),
+                            KeyValue(key="latency_max_ms", value=f"{self.latencies.maximum * 1e3:.3f}"),
+                            KeyValue(key="latency_samples", value=str(self.latencies.count)),
+                            KeyValue(key="latency_window", value=str(len(self.latencies)))]
             array.status.append(voter)
             self.diagnostics.publish(array)
 
