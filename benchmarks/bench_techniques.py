@@ -1,5 +1,5 @@
 """Per technique: encode time per 160x120 image, match time per query against 111, 1,000 and 10,000
-references, descriptor bytes per reference; beside them the time numpy takes to read the stored
+references (its top-20 ballot: similarities and their top K), descriptor bytes per reference; beside them the time numpy takes to read the stored
 descriptor matrix once, and a per-reference Python loop like VPR-Bench's. One process, this machine.
 
 Reference maps beyond Corridor's 111 are the real descriptors tiled with noise (matching cost does
@@ -91,7 +91,7 @@ def main() -> None:
                     good = technique.goodness(query)
                     match = best_of(lambda: technique.match(q[0], good), 2)
                 else:
-                    match = best_of(lambda: technique.similarity(q), 5)
+                    match = best_of(lambda: technique.nearest(q[0], 20), 5)  # a query's ballot: match + top-20
                 read = best_of(lambda: np.add.reduce(refs, axis=None), 5)  # every byte once, SIMD sum
                 loop = best_of(lambda: python_loop(q[0], refs), 1) if name not in ("cohog", "sad") else float("nan")
                 print(f"{name:<9} {encode * 1e3:9.2f} {bytes_per_ref:10d} {n:6d} {match * 1e3:10.2f} {read * 1e3:12.2f} "

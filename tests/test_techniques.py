@@ -73,6 +73,21 @@ def test_sad_ranks_an_image_first_against_itself():
         assert ranking.ids[0] == i and ranking.scores[0] == pytest.approx(0.0, abs=1e-6)
 
 
+def test_sad_nearest_equals_the_top_k_of_its_similarities():
+    rng = np.random.default_rng(4)
+    refs = [rng.integers(0, 255, (120, 160, 3), dtype=np.uint8) for _ in range(40)]
+    refs[25] = refs[3].copy()  # equal distances: the lower id comes first
+    sad = registry.create("sad")
+    sad.fit(refs)
+    for image in [refs[3], rng.integers(0, 255, (120, 160, 3), dtype=np.uint8)]:
+        descriptor = sad.describe([image])[0]
+        fast, full = sad.nearest(descriptor, 6), top_k(sad.similarity(descriptor[None])[0], 6)
+        assert fast.ids.tolist() == full.ids.tolist()
+        assert np.allclose(fast.scores, full.scores, rtol=1e-5, atol=1e-6)
+    assert sad.nearest(sad.describe([refs[3]])[0], 2).ids.tolist() == [3, 25]
+    assert len(sad.nearest(descriptor, 100).ids) == 40
+
+
 def test_global_descriptor_matching_is_one_matrix_product():
     rng = np.random.default_rng(1)
     refs = [rng.integers(0, 255, (64, 64), dtype=np.uint8) for _ in range(5)]
@@ -191,3 +206,20 @@ def test_reference_loading_errors_say_what_is_wrong(tmp_path):
 def test_reference_set_from_the_bundled_bag():
     refs = load_reference(Path(__file__).parent.parent / "bags" / "corridor")
     assert refs.name == "corridor/ref" and len(refs.images) == 111 and refs.images[0].shape == (120, 160, 3)
+
+
+def test_cohog_local_entropy_equals_the_histogram_definition():
+    from vpr_technique_nodes.cohog import local_entropy
+
+    rng = np.random.default_rng(3)
+    gray = (rng.integers(0, 6, size=(13, 17)) * 40).astype(np.uint8)  # few levels: long runs of equal values
+    radius = 5
+    expected = np.zeros(gray.shape)
+    for y in range(gray.shape[0]):
+        for x in range(gray.shape[1]):
+            values = [gray[y + dy, x + dx] for dy in range(-radius, radius + 1) for dx in range(-radius, radius + 1)
+                      if dy * dy + dx * dx <= radius * radius and 0 <= y + dy < gray.shape[0] and 0 <= x + dx < gray.shape[1]]
+            _, counts = np.unique(values, return_counts=True)
+            p = counts / counts.sum()
+            expected[y, x] = -(p * np.log2(p)).sum()
+    assert np.allclose(local_entropy(gray, radius), expected, atol=1e-12)

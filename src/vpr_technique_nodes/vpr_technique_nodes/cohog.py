@@ -15,6 +15,7 @@ Matching is vectorised over batches of references (one batched matrix product pe
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any, Sequence
 
 import numpy as np
@@ -24,6 +25,13 @@ from vpr_technique_nodes.technique import Query, Ranking, Technique, top_k, to_g
 SIZE = 512
 
 
+@lru_cache(maxsize=8)
+def _cell_bins(height: int, width: int, cell: int, bins: int) -> np.ndarray:
+    """(height, width) index of each pixel's cell times `bins`: the first histogram slot it votes in."""
+    n = width // cell
+    return (((np.arange(height) // cell)[:, None] * n + (np.arange(width) // cell)[None, :]) * bins).astype(np.intp)
+
+
 def regional_hog(gray: np.ndarray, cell: int = 16, bins: int = 8) -> np.ndarray:
     """(regions, 4 * bins) L2-normalised HOG of every 2 x 2-cell region of a 512 x 512 gray image."""
     import cv2
@@ -31,17 +39,20 @@ def regional_hog(gray: np.ndarray, cell: int = 16, bins: int = 8) -> np.ndarray:
     img = gray.astype(np.float64)
     gx = cv2.Sobel(img, cv2.CV_64F, 1, 0, ksize=5)
     gy = cv2.Sobel(img, cv2.CV_64F, 0, 1, ksize=5)
-    magnitude = np.abs(0.5 * gx + 0.5 * gy)
-    angle = cv2.phase(gx, gy, angleInDegrees=True)
-    unit = 360.0 / bins
-    low = np.minimum((angle // unit).astype(np.int64), bins - 1)
-    frac = (angle - low * unit) / unit
-    high = (low + 1) % bins
+    magnitude = np.abs(gx + gy)
+    magnitude *= 0.5
+    scaled = cv2.phase(gx, gy, angleInDegrees=True) / (360.0 / bins)  # angle in bin units
+    low = scaled.astype(np.intp)  # angles are >= 0: truncation is the floor
+    np.minimum(low, bins - 1, out=low)
+    high = low + 1
+    high[high == bins] = 0
+    upper = magnitude * (scaled - low)  # the vote's share for the upper bin
+    base = _cell_bins(gray.shape[0], gray.shape[1], cell, bins)
     n = gray.shape[0] // cell
-    cell_index = (np.arange(gray.shape[0]) // cell)[:, None] * n + (np.arange(gray.shape[1]) // cell)[None, :]
-    votes = np.concatenate([(cell_index * bins + low).ravel(), (cell_index * bins + high).ravel()])
-    weights = np.concatenate([(magnitude * (1 - frac)).ravel(), (magnitude * frac).ravel()])
-    hist = np.bincount(votes, weights=weights, minlength=n * n * bins).reshape(n, n, bins)
+    size = n * n * bins
+    hist = np.bincount((base + low).ravel(), weights=(magnitude - upper).ravel(), minlength=size)
+    hist += np.bincount((base + high).ravel(), weights=upper.ravel(), minlength=size)
+    hist = hist.reshape(n, n, bins)
     regions = np.concatenate([hist[:-1, :-1], hist[:-1, 1:], hist[1:, :-1], hist[1:, 1:]], axis=2)
     regions = regions.reshape(-1, 4 * bins)
     norms = np.linalg.norm(regions, axis=1, keepdims=True)
@@ -54,23 +65,27 @@ def local_entropy(gray: np.ndarray, radius: int = 5) -> np.ndarray:
     h, w = gray.shape
     offsets = [(dy, dx) for dy in range(-radius, radius + 1) for dx in range(-radius, radius + 1)
                if dy * dy + dx * dx <= radius * radius]
-    padded = np.full((h + 2 * radius, w + 2 * radius), -1, dtype=np.int16)
-    padded[radius:-radius, radius:-radius] = gray
-    stack = np.stack([padded[radius + dy : radius + dy + h, radius + dx : radius + dx + w] for dy, dx in offsets])
-    stack.sort(axis=0)
-    valid = stack >= 0
-    count = valid.sum(axis=0)
-    # entropy = log2(n) - (1/n) sum over runs of equal values of L log2 L, and a run of length L
-    # contributes log2 L once per element: find each element's run start and end along the axis.
-    index = np.arange(len(stack))[:, None, None]
-    new = np.ones(stack.shape, bool)
-    new[1:] = stack[1:] != stack[:-1]
-    start = np.maximum.accumulate(np.where(new, index, 0), axis=0)
-    last = np.ones(stack.shape, bool)
-    last[:-1] = new[1:]
-    end = np.minimum.accumulate(np.where(last, index, len(stack))[::-1], axis=0)[::-1]
-    run_log = np.where(valid, np.log2(end - start + 1.0), 0.0).sum(axis=0)
-    n = np.maximum(count, 1)
+    m = len(offsets)
+    padded = np.zeros((h + 2 * radius, w + 2 * radius), dtype=np.int16)  # 0 = outside, level v = v + 1
+    padded[radius:-radius, radius:-radius] = gray.astype(np.int16) + 1
+    disk = np.empty((h, w, m), np.int16)  # each pixel's disk, contiguous, then sorted
+    for i, (dy, dx) in enumerate(offsets):
+        disk[:, :, i] = padded[radius + dy : radius + dy + h, radius + dx : radius + dx + w]
+    disk.sort(axis=2)
+    # entropy = log2(n) - (1/n) sum over runs of equal levels of L log2 L, and L log2 L is the sum of
+    # f(r) = r log2 r - (r - 1) log2 (r - 1) over the places r = 1..L within the run: a table lookup.
+    new = np.empty(disk.shape, bool)
+    new[..., 0] = True
+    np.not_equal(disk[..., 1:], disk[..., :-1], out=new[..., 1:])
+    place = np.arange(m, dtype=np.int16)
+    run_start = np.maximum.accumulate(np.where(new, place, np.int16(0)), axis=2)
+    r = np.arange(1, m + 1)
+    table = np.zeros(m + 1)
+    table[1:] = r * np.log2(r) - (r - 1) * np.log2(np.maximum(r - 1, 1))
+    run_log = table[place - run_start + 1].sum(axis=2)
+    outside = (disk == 0).sum(axis=2)  # the run of outside places, sorted first, is taken back out
+    run_log -= np.where(outside > 0, outside * np.log2(np.maximum(outside, 1)), 0.0)
+    n = np.maximum(m - outside, 1)
     return np.log2(n) - run_log / n
 
 

@@ -12,7 +12,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from vpr_technique_nodes.technique import Technique, TechniqueError, to_gray
+from vpr_technique_nodes.technique import Ranking, Technique, TechniqueError, to_gray
 
 
 @dataclass
@@ -41,6 +41,18 @@ class Sad(Technique):
         std = blocks.std(axis=(2, 4), keepdims=True)
         normalised = (blocks - mean) / np.where(std > 0, std, 1.0)
         return normalised.reshape(len(tiny), -1).astype(np.float32)
+
+    def nearest(self, descriptor: np.ndarray, k: int) -> Ranking:
+        """The k nearest references in L1 distance in one SIMD pass over the map (OpenCV's
+        batchDistance keeps the k best; equal distances: the lower id first)."""
+        import cv2
+
+        k = min(k, self.reference_count)
+        if k <= 0:
+            return Ranking(np.zeros(0, np.uint32), np.zeros(0, np.float32))
+        query = np.ascontiguousarray(descriptor.reshape(1, -1), dtype=np.float32)
+        distance, index = cv2.batchDistance(query, self.references, cv2.CV_32F, normType=cv2.NORM_L1, K=k)
+        return Ranking(index[0].astype(np.uint32), (-distance[0] / query.shape[1]).astype(np.float32))
 
     def similarity(self, queries: np.ndarray) -> np.ndarray:
         out = np.empty((len(queries), self.reference_count), np.float32)

@@ -77,11 +77,15 @@ class Technique(abc.ABC):
         L2-normalised descriptors), one matrix product."""
         return queries @ self.references.T
 
+    def nearest(self, descriptor: np.ndarray, k: int) -> Ranking:
+        """The top-k references for one query descriptor: `similarity`, then `top_k`."""
+        return top_k(self.similarity(descriptor[None])[0], k)
+
     def rank(self, query: Query, k: int) -> Ranking:
-        """The top-k references for one query."""
+        """The top-k references for one query image."""
         if self.references is None:
             raise TechniqueError(f"{self.name}: fit a reference map before ranking")
-        return top_k(self.similarity(self.describe([query.image]))[0], k)
+        return self.nearest(self.describe([query.image])[0], k)
 
     def similarity_matrix(self, images: Sequence[np.ndarray], batch: int = 64) -> np.ndarray:
         """(n_query, n_ref) similarities of many query images (the offline evaluator's path)."""
