@@ -42,19 +42,21 @@ def test_cohog_agrees_with_vpr_bench():
     assert abs(ours - theirs) <= 0.05
 
 
-def test_hog_agrees_with_vpr_bench_as_far_as_measured():
-    """Measured here: r = 0.949 and top-1 0.505 against VPR-Bench's 0.477 (see the README)."""
+def test_hog_agrees_with_vpr_bench():
+    """Issue 4's bound: Pearson r >= 0.99 and top-1 within 2 points of VPR-Bench's 0.477."""
     r, ours, theirs = agreement("hog")
     assert theirs == pytest.approx(0.477, abs=1e-3)
-    assert r >= 0.94
-    assert abs(ours - theirs) <= 0.04
+    assert r >= 0.99
+    assert abs(ours - theirs) <= 0.02
 
 
-@pytest.mark.xfail(strict=True, reason="issue 4's bound: r >= 0.99 and top-1 within 2 points; OpenCV's HOG on these "
-                   "JPEGs gives r = 0.949 and 0.505 (checked with OpenCV 4.5 and 4.14, three decoders, five resizes)")
-def test_hog_agrees_with_vpr_bench_within_the_issue_bound():
-    r, ours, theirs = agreement("hog")
-    assert r >= 0.99 and abs(ours - theirs) <= 0.02
+def test_hog_on_gray_images_is_what_vpr_bench_did_not_run():
+    """VPR-Bench's HOG saw colour images: converting to gray first moves r well below the bound."""
+    technique = registry.create("hog", color=False)
+    technique.fit(corridor_images("ref"))
+    ours = technique.similarity_matrix(corridor_images("query"))
+    theirs = load_vpr_bench_matrix(require_shared(PRECOMPUTED / "HOG" / "precomputed_data_corrected.npy"))
+    assert float(np.corrcoef(ours.ravel(), theirs.ravel())[0, 1]) < 0.97
 
 
 def test_top_k_orders_by_score_then_id_and_skips_unranked():

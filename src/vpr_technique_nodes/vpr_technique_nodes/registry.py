@@ -38,7 +38,7 @@ def _netvlad(**p):
 
 # name -> (constructor, {parameter: default}) ; the defaults are the published configurations
 TECHNIQUES: dict[str, tuple[Callable[..., Technique], dict[str, Any]]] = {
-    "hog": (_hog, {"size": 512, "block": 16, "stride": 8, "cell": 16, "bins": 9}),
+    "hog": (_hog, {"size": 512, "block": 16, "stride": 8, "cell": 16, "bins": 9, "color": True}),
     "cohog": (_cohog, {"cell": 16, "bins": 8, "entropy_threshold": 0.4}),
     "sad": (_sad, {"width": 32, "height": 24, "patch": 8}),
     "precomputed": (_precomputed, {"matrix_path": "", "label": "precomputed", "cycle": False}),
