@@ -28,6 +28,15 @@ def _above(p: Profile) -> np.ndarray:
     return np.bincount(flat, weights=weight, minlength=p.frames * c * c).reshape(p.frames, c, c)
 
 
+def _ranking_weight_of(p: Profile, start: int, stop: int) -> np.ndarray:
+    """(stop - start, C) s[a] of frames start..stop-1: weight of the voters that rank a."""
+    present = p.present[start:stop]
+    weights = np.broadcast_to(p.weights[start:stop, :, None], present.shape)
+    n, c = stop - start, p.candidates
+    keys = (p.slot_label[start:stop] + np.arange(n)[:, None, None] * c)[present]
+    return np.bincount(keys, weights=weights[present], minlength=n * c).astype(np.float64, copy=False).reshape(n, c)
+
+
 def _ranking_weight(p: Profile) -> np.ndarray:
     """(F, C) s[a]: weight of the voters that rank a."""
     return p.weighted_slot_sum(np.ones(p.slot_label.shape))
@@ -45,20 +54,61 @@ def support(p: Profile) -> np.ndarray:
     return _exact(p, np.where(pair, n, 0.0))
 
 
+def _margin_block(p: Profile, start: int, stop: int) -> np.ndarray:
+    """(stop - start, C, C) margins M[a, b] = s[a] - s[b] + B[a, b] - B[b, a] of frames start..stop-1;
+    0 on the diagonal and for non-candidates.
+
+    B - B^T comes from one bincount over every ballot's pairs in both orders (+w for a above b, -w
+    for b below a), so no transposed copy is made."""
+    c = p.candidates
+    k = p.slot_label.shape[2]
+    n = stop - start
+    valid = p.valid[start:stop]
+    s = np.where(valid, _ranking_weight_of(p, start, stop), 0.0)
+    if k < 2:
+        m = np.zeros((n, c, c))
+    else:
+        upper, lower = np.triu_indices(k, 1)
+        both = p.present[start:stop, :, lower]
+        frame = np.broadcast_to(np.arange(n)[:, None, None] * (c * c), both.shape)[both]
+        labels = p.slot_label[start:stop]
+        high, low = labels[:, :, upper][both], labels[:, :, lower][both]
+        weight = np.broadcast_to(p.weights[start:stop, :, None], both.shape)[both]
+        keys = np.concatenate([frame + high * c + low, frame + low * c + high])
+        m = np.bincount(keys, weights=np.concatenate([weight, -weight]), minlength=n * c * c)
+        m = m.astype(np.float64, copy=False).reshape(n, c, c)  # (an empty bincount is int64)
+    m += s[:, :, None]
+    m -= s[:, None, :]
+    m *= valid[:, :, None] & valid[:, None, :]
+    return _exact(p, m)
+
+
 def margins(p: Profile) -> np.ndarray:
     """(F, C, C) M[a, b] = s[a] - s[b] + B[a, b] - B[b, a]; 0 on the diagonal and for non-candidates."""
-    s = np.where(p.valid, _ranking_weight(p), 0.0)
-    above = _above(p)
-    m = s[:, :, None] - s[:, None, :] + above - np.swapaxes(above, 1, 2)
-    m[~(p.valid[:, :, None] & p.valid[:, None, :])] = 0.0
-    return _exact(p, m)
+    return _margin_block(p, 0, p.frames)
+
+
+def margin_totals(p: Profile, chunk: int = 32) -> tuple[np.ndarray, np.ndarray]:
+    """(F, C) wins less losses and (F, C) margin sums of each candidate against the others, from
+    the margins of `chunk` frames at a time (each block stays in cache; only the sums are kept)."""
+    net = np.zeros(p.valid.shape)
+    total = np.zeros(p.valid.shape)
+    for start in range(0, p.frames, chunk):
+        stop = min(start + chunk, p.frames)
+        m = _margin_block(p, start, stop)
+        net[start:stop] = np.count_nonzero(m > 0, axis=2) - np.count_nonzero(m < 0, axis=2)
+        total[start:stop] = m.sum(axis=2)
+    return net, total
 
 
 def copeland_points(p: Profile, m: np.ndarray) -> np.ndarray:
     """(F, C) wins + 0.5 * ties against the other candidates (m is 0 against non-candidates)."""
-    wins = (m > 0).sum(axis=2)
-    zeros = (m == 0).sum(axis=2) - (p.candidates - p.valid.sum(axis=1))[:, None] - 1  # less non-candidates, self
-    return wins + 0.5 * zeros
+    return _copeland_from_net(p, np.count_nonzero(m > 0, axis=2) - np.count_nonzero(m < 0, axis=2))
+
+
+def _copeland_from_net(p: Profile, net: np.ndarray) -> np.ndarray:
+    """Copeland points (C - 1 + wins - losses) / 2 from wins less losses."""
+    return 0.5 * (net + (p.valid.sum(axis=1) - 1)[:, None])
 
 
 def copeland_share(p: Profile, copeland: np.ndarray, winner: np.ndarray) -> np.ndarray:
@@ -68,8 +118,7 @@ def copeland_share(p: Profile, copeland: np.ndarray, winner: np.ndarray) -> np.n
 
 
 def copeland(p: Profile) -> RuleScores:
-    m = margins(p)
-    points = copeland_points(p, m)
+    points = _copeland_from_net(p, margin_totals(p)[0])
     return RuleScores(masked_score(p, points), copeland_share(p, points, best(p, points)))
 
 
@@ -77,9 +126,8 @@ def condorcet(p: Profile) -> RuleScores:
     """Condorcet winner if one exists (it alone has C-1 wins); otherwise most wins (Copeland),
     ties by the sum of margins. Encoded as copeland + margin_sum / (4 C W + 2), which keeps the
     Copeland order (steps of 0.5) and orders equal Copeland points by margin sum."""
-    m = margins(p)
-    points = copeland_points(p, m)
-    margin_sum = m.sum(axis=2)
+    net, margin_sum = margin_totals(p)
+    points = _copeland_from_net(p, net)
     scale = 4.0 * p.valid.sum(axis=1) * np.maximum(p.weights.sum(axis=1), 1.0) + 2.0
     score = points + margin_sum / scale[:, None]
     winner = best(p, score)
