@@ -1,6 +1,8 @@
-"""Per technique: encode time per 160x120 image, match time per query against 111, 1,000 and 10,000
-references (its top-20 ballot: similarities and their top K), descriptor bytes per reference; beside them the time numpy takes to read the stored
-descriptor matrix once, and a per-reference Python loop like VPR-Bench's. One process, this machine.
+"""Per technique: encode time per 160x120 image; match time per query (its top-20 ballot: the
+similarities and their top K) against 111, 1,000 and 10,000 references; descriptor bytes per
+reference; beside them the time numpy takes to read the stored descriptor matrix once (two ways: a
+sum of every value, and `refs.max()`, numpy's fastest one-pass read here), and a per-reference
+Python loop like VPR-Bench's. One process, this machine; BLAS and OpenCV use their default threads.
 
 Reference maps beyond Corridor's 111 are the real descriptors tiled with noise (matching cost does
 not depend on the values). The CNN techniques run with random full-size weights: timings only.
@@ -66,8 +68,8 @@ def main() -> None:
     images = [cv2.imread(str(p)) for p in sorted((CORRIDOR / "ref").glob("*.jpg"))]
     query = cv2.imread(str(sorted((CORRIDOR / "query").glob("*.jpg"))[0]))
     rng = np.random.default_rng(0)
-    print(f"{'technique':<9} {'encode ms':>9} {'bytes/ref':>10} {'refs':>6} {'match ms':>10} {'read once ms':>12} "
-          f"{'match/read':>10} {'py loop ms':>10} {'match us/ref':>12}")
+    print(f"{'technique':<9} {'encode ms':>9} {'bytes/ref':>10} {'refs':>6} {'match ms':>10} {'sum ms':>9} {'max ms':>9} "
+          f"{'m/sum':>9} {'m/max':>9} {'py loop ms':>10} {'match us/ref':>12}")
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.techniques.split(","):
             extra = {"weights": random_weights(name, Path(tmp))} if name in ("alexnet", "netvlad") else {}
@@ -92,10 +94,11 @@ def main() -> None:
                     match = best_of(lambda: technique.match(q[0], good), 2)
                 else:
                     match = best_of(lambda: technique.nearest(q[0], 20), 5)  # a query's ballot: match + top-20
-                read = best_of(lambda: np.add.reduce(refs, axis=None), 5)  # every byte once, SIMD sum
+                read_sum = best_of(lambda: np.add.reduce(refs, axis=None), 5)  # every value once: a sum
+                read_max = best_of(lambda: refs.max(), 5)  # numpy's fastest single pass here
                 loop = best_of(lambda: python_loop(q[0], refs), 1) if name not in ("cohog", "sad") else float("nan")
-                print(f"{name:<9} {encode * 1e3:9.2f} {bytes_per_ref:10d} {n:6d} {match * 1e3:10.2f} {read * 1e3:12.2f} "
-                      f"{match / read:10.2f} {loop * 1e3:10.1f} {match / n * 1e6:12.2f}")
+                print(f"{name:<9} {encode * 1e3:9.2f} {bytes_per_ref:10d} {n:6d} {match * 1e3:10.2f} {read_sum * 1e3:9.2f} "
+                      f"{read_max * 1e3:9.2f} {match / read_sum:9.2f} {match / read_max:9.2f} {loop * 1e3:10.1f} {match / n * 1e6:12.2f}")
                 del refs
 
 

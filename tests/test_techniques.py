@@ -90,6 +90,22 @@ def test_sad_nearest_equals_the_top_k_of_its_similarities():
     assert len(sad.nearest(descriptor, 100).ids) == 40
 
 
+def test_sad_nearest_over_slices_of_a_large_map_equals_one_pass():
+    from vpr_technique_nodes.sad import PARALLEL_FROM
+
+    rng = np.random.default_rng(5)
+    sad = registry.create("sad")
+    sad.references = rng.normal(size=(2 * PARALLEL_FROM + 7, 768)).astype(np.float32)
+    sad.references[PARALLEL_FROM + 3] = sad.references[11]  # a tie across slices: the lower id first
+    query = sad.references[11] + rng.normal(0, 0.01, 768).astype(np.float32)
+    sad.threads = 2
+    sliced = sad.nearest(query, 10)
+    sad.threads = 1
+    single = sad.nearest(query, 10)
+    assert sliced.ids.tolist() == single.ids.tolist() and sliced.ids[:2].tolist() == [11, PARALLEL_FROM + 3]
+    assert np.array_equal(sliced.scores, single.scores)
+
+
 def test_global_descriptor_matching_is_one_matrix_product():
     rng = np.random.default_rng(1)
     refs = [rng.integers(0, 255, (64, 64), dtype=np.uint8) for _ in range(5)]

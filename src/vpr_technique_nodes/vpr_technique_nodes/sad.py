@@ -7,12 +7,16 @@ are compared by the mean absolute difference of their pixels, and the similarity
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
 from typing import Any, Sequence
 
 import numpy as np
 
 from vpr_technique_nodes.technique import Ranking, Technique, TechniqueError, to_gray
+
+PARALLEL_FROM = 2048  # references per slice below which one batchDistance call is cheaper
 
 
 @dataclass
@@ -20,7 +24,9 @@ class Sad(Technique):
     width: int = 32
     height: int = 24
     patch: int = 8
-    chunk: int = 256  # references compared per step (keeps the temporary array in cache)
+    chunk: int = 256  # references compared per step of `similarity` (keeps the temporary array in cache)
+    threads: int = min(os.cpu_count() or 1, 4)  # slices of a large map searched at once by `nearest`
+    _pool: ThreadPoolExecutor | None = field(default=None, init=False, repr=False)
 
     def __post_init__(self) -> None:
         self.name = "sad"
@@ -43,16 +49,33 @@ class Sad(Technique):
         return normalised.reshape(len(tiny), -1).astype(np.float32)
 
     def nearest(self, descriptor: np.ndarray, k: int) -> Ranking:
-        """The k nearest references in L1 distance in one SIMD pass over the map (OpenCV's
-        batchDistance keeps the k best; equal distances: the lower id first)."""
+        """The k nearest references in L1 distance: OpenCV's batchDistance keeps the k best in one
+        SIMD pass, over `threads` slices of a large map at once; equal distances: the lower id first."""
         import cv2
 
         k = min(k, self.reference_count)
         if k <= 0:
             return Ranking(np.zeros(0, np.uint32), np.zeros(0, np.float32))
         query = np.ascontiguousarray(descriptor.reshape(1, -1), dtype=np.float32)
-        distance, index = cv2.batchDistance(query, self.references, cv2.CV_32F, normType=cv2.NORM_L1, K=k)
-        return Ranking(index[0].astype(np.uint32), (-distance[0] / query.shape[1]).astype(np.float32))
+        parts = max(1, min(self.threads, self.reference_count // PARALLEL_FROM))
+        bounds = np.linspace(0, self.reference_count, parts + 1).astype(int)
+
+        def best(i: int) -> tuple[np.ndarray, np.ndarray]:
+            refs = self.references[bounds[i] : bounds[i + 1]]
+            distance, index = cv2.batchDistance(query, refs, cv2.CV_32F, normType=cv2.NORM_L1, K=min(k, len(refs)))
+            return distance[0], index[0].astype(np.int64) + bounds[i]
+
+        if parts == 1:
+            distance, index = best(0)
+        else:
+            if self._pool is None:
+                self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="sad")
+            found = list(self._pool.map(best, range(parts)))  # OpenCV releases the GIL
+            distance = np.concatenate([d for d, _ in found])
+            index = np.concatenate([i for _, i in found])
+            order = np.lexsort((index, distance))[:k]
+            distance, index = distance[order], index[order]
+        return Ranking(index.astype(np.uint32), (-distance / query.shape[1]).astype(np.float32))
 
     def similarity(self, queries: np.ndarray) -> np.ndarray:
         out = np.empty((len(queries), self.reference_count), np.float32)
