@@ -122,6 +122,23 @@ def test_batch_equals_single_frame(rule):
 
 
 @pytest.mark.parametrize("rule", rule_names())
+def test_batch_equals_single_frame_on_full_ballots(rule):
+    """Every voter ranks K ids: the single-frame API's (N, K) fast path, unit and real weights."""
+    rng = np.random.default_rng(17 + len(rule))
+    pool = 7 if rule == "kemeny" else 30
+    for weights in (None, rng.uniform(0.5, 2.0, size=6)):
+        ids = np.stack([np.stack([rng.permutation(pool)[:4] for _ in range(6)]) for _ in range(40)])
+        scores = np.sort(rng.normal(size=ids.shape), axis=2)[:, :, ::-1]
+        batch = vote_batch(rule, ids, scores, weights=weights)
+        for f in range(len(ids)):
+            single = vote(rule, [(ids[f, i], scores[f, i]) for i in range(6)], weights=weights)
+            framed = batch.frame(f)
+            assert (single.winner, single.confidence) == (framed.winner, framed.confidence)
+            assert single.ranking.tolist() == framed.ranking.tolist()
+            assert np.array_equal(single.scores, framed.scores)
+
+
+@pytest.mark.parametrize("rule", rule_names())
 def test_integer_weights_equal_repeated_ballots(rule):
     rng = np.random.default_rng(5 + len(rule))
     for _ in range(100):

@@ -92,6 +92,36 @@ def _pairs(voters: int, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return (base + upper).ravel(), (base + lower).ravel(), np.repeat(np.arange(voters), len(upper))
 
 
+@lru_cache(maxsize=64)
+def _layout(voters: int, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(lengths, starts, voter, place) of the slots of `voters` ballots of k places each."""
+    arrays = (np.full(voters, k), np.arange(voters) * k, np.repeat(np.arange(voters), k), np.tile(np.arange(k), voters))
+    for a in arrays:
+        a.setflags(write=False)
+    return arrays
+
+
+def _square(ballots, w: list[float]) -> tuple[np.ndarray, np.ndarray] | None:
+    """The common frame as (N, K) ids and scores: every voter weighted > 0 ranks the same number
+    K >= 1 of distinct non-negative integer ids with finite scores. None otherwise (the general
+    path then takes the frame, and names any problem)."""
+    if min(w) <= 0:
+        return None
+    try:
+        ids = np.array([b[0] for b in ballots])
+        scores = np.array([b[1] for b in ballots], dtype=np.float64)
+    except (ValueError, TypeError):
+        return None
+    if ids.ndim != 2 or ids.shape != scores.shape or ids.shape[1] == 0 or ids.dtype.kind not in "iu":
+        return None
+    if not np.isfinite(scores).all() or ids.min() < 0:
+        return None
+    ordered = np.sort(ids, axis=1)
+    if (ordered[:, 1:] == ordered[:, :-1]).any():
+        return None
+    return ids, scores
+
+
 class Frame:
     """One frame's ballots with candidate labels 0..C-1 in ascending id order.
 
@@ -106,32 +136,27 @@ class Frame:
         if len(ballots) == 0:
             raise ValueError("no ballots: a vote needs at least one ballot")
         w = _weights(weights, len(ballots))
-        voters, id_arrays, score_arrays = _ballot_arrays(ballots)
         self.all_weight = sum(w)
         self.integral = all(x == int(x) for x in w)
         self._lists = None
-        if voters:
-            lengths = np.array([len(a) for a in id_arrays])
-            flat = np.concatenate(id_arrays).astype(np.int64, copy=False)
-            scores = np.concatenate(score_arrays).astype(np.float64, copy=False)
-            voter = np.repeat(np.arange(len(voters)), lengths)
-            _check_slots(flat, scores, voter, voters)
-            if min(w[i] for i in voters) == 0:  # a voter of weight 0 casts no vote
-                keep = np.array([w[i] > 0 for i in voters])
-                voters = [i for i in voters if w[i] > 0]
-                lengths = lengths[keep]
-                flat, scores = flat[keep[voter]], scores[keep[voter]]
-                voter = np.repeat(np.arange(len(voters)), lengths)
-        self.weights = np.array([w[i] for i in voters])
+        square = _square(ballots, w)
+        if square is not None:  # the fast path: no ragged or zero-weight ballots, input valid
+            flat, scores = square[0].ravel().astype(np.int64, copy=False), square[1].ravel()
+            self.weights = np.array(w)
+            self.lengths, self.starts, self.voter, self.place = _layout(*square[0].shape)
+        else:
+            voters, flat, scores, lengths = self._general(ballots, w)
+            self.weights = np.array([w[i] for i in voters])
+            if not voters:
+                self.voting_weight = 0.0
+                self.ids = _EMPTY_IDS
+                return
+            self.lengths = lengths
+            self.starts = np.cumsum(lengths) - lengths
+            self.voter = np.repeat(np.arange(len(voters)), lengths)
+            self.place = np.arange(len(flat)) - self.starts[self.voter]
         self.voting_weight = float(self.weights.sum())
-        if not voters:
-            self.ids = _EMPTY_IDS
-            return
-        self.lengths = lengths
-        self.starts = np.cumsum(lengths) - lengths
-        self.voter = voter
-        self.place = np.arange(len(flat)) - self.starts[voter]
-        self.slot_weight = self.weights[voter]
+        self.slot_weight = self.weights[self.voter]
         ids, self.label = _relabel(flat)
         self.ids = ids.astype(np.int64, copy=False)
         count = len(self.ids)
@@ -147,6 +172,24 @@ class Frame:
             self.priority[self.order] = np.arange(count)
         else:
             self.order = self.priority = np.arange(count)
+
+    @staticmethod
+    def _general(ballots, w: list[float]) -> tuple[list[int], np.ndarray, np.ndarray, np.ndarray]:
+        """Any frame, validated: (kept voters, their slots' ids, scores, ballot lengths)."""
+        voters, id_arrays, score_arrays = _ballot_arrays(ballots)
+        if not voters:
+            return [], np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.int64)
+        lengths = np.array([len(a) for a in id_arrays])
+        flat = np.concatenate(id_arrays).astype(np.int64, copy=False)
+        scores = np.concatenate(score_arrays).astype(np.float64, copy=False)
+        voter = np.repeat(np.arange(len(voters)), lengths)
+        _check_slots(flat, scores, voter, voters)
+        if min(w[i] for i in voters) == 0:  # a voter of weight 0 casts no vote
+            keep = np.array([w[i] > 0 for i in voters])
+            voters = [i for i in voters if w[i] > 0]
+            lengths = lengths[keep]
+            flat, scores = flat[keep[voter]], scores[keep[voter]]
+        return voters, flat, scores, lengths
 
     @property
     def labels(self) -> list[list[int]]:
