@@ -59,7 +59,7 @@ def pref_voting_methods():
     }
 
 
-def per_frame_us(fn, frames: int, repeat: int = 3) -> float:
+def per_frame_us(fn, frames: int, repeat: int = 7) -> float:
     best = float("inf")
     for _ in range(repeat):
         start = time.perf_counter()
