@@ -109,6 +109,22 @@ def parse_tie_break(tie_break: str | Sequence[str] | None) -> tuple[str, ...]:
     return keys if keys[-1:] == ("id",) else keys + ("id",)
 
 
+def relabel(flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(distinct values ascending, index of each value among them) of non-negative integers:
+    np.unique(flat, return_inverse=True), by a lookup table when the values span a small range."""
+    if len(flat) == 0:
+        return np.zeros(0, np.intp), np.zeros(0, np.intp)
+    top = int(flat.max())
+    if top > 64 * len(flat) + 4096:
+        return np.unique(flat, return_inverse=True)
+    seen = np.zeros(top + 1, dtype=bool)
+    seen[flat] = True
+    candidates = np.flatnonzero(seen)
+    lookup = np.empty(top + 1, dtype=np.intp)
+    lookup[candidates] = np.arange(len(candidates))
+    return candidates, lookup[flat]
+
+
 def check_weights(weights: np.ndarray | Sequence[float], voters: int) -> np.ndarray:
     """Weights as float64, one per voter; ValueError for a wrong count, NaN, negative or infinite weights."""
     weights = np.asarray(weights, dtype=np.float64)
@@ -162,7 +178,7 @@ def build_profile(
     # Relabel each frame's candidates 0..C-1 in ascending id order (one unique over (frame, id) keys).
     span = int(ids.max()) + 1 if ids.size else 1
     frame_of_slot = np.arange(frames)[:, None, None]
-    keys, inverse = np.unique((ids + frame_of_slot * span)[present], return_inverse=True)
+    keys, inverse = relabel((ids + frame_of_slot * span)[present])
     key_frame = keys // span
     counts = np.bincount(key_frame, minlength=frames)
     first = np.cumsum(counts) - counts

@@ -12,7 +12,7 @@ from typing import Sequence
 
 import numpy as np
 
-from vpr_voter.profile import SCORE_DECIMALS, check_weights
+from vpr_voter.profile import SCORE_DECIMALS, check_weights, relabel
 from vpr_voter.result import NO_DECISION, VoteResult
 
 FAST_RULES = ("plurality", "borda", "condorcet", "contingent", "irv")
@@ -67,20 +67,6 @@ def _check_slots(flat: np.ndarray, scores: np.ndarray, voter: np.ndarray, voters
     if len(duplicate):
         i = voters[int(keyed[duplicate[0]] // span)]
         raise ValueError(f"duplicate ids within a ballot (frame 0, voter {i}): each id may be ranked once")
-
-
-def _relabel(flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(candidates ascending, label of each slot): np.unique(flat, return_inverse=True), faster for
-    the small id ranges of one frame."""
-    top = int(flat.max())
-    if top > 64 * len(flat) + 4096:
-        return np.unique(flat, return_inverse=True)
-    seen = np.zeros(top + 1, dtype=bool)
-    seen[flat] = True
-    candidates = np.flatnonzero(seen)
-    lookup = np.empty(top + 1, dtype=np.intp)
-    lookup[candidates] = np.arange(len(candidates))
-    return candidates, lookup[flat]
 
 
 @lru_cache(maxsize=256)
@@ -157,7 +143,7 @@ class Frame:
             self.place = np.arange(len(flat)) - self.starts[self.voter]
         self.voting_weight = float(self.weights.sum())
         self.slot_weight = self.weights[self.voter]
-        ids, self.label = _relabel(flat)
+        ids, self.label = relabel(flat)
         self.ids = ids.astype(np.int64, copy=False)
         count = len(self.ids)
         if chain[0] == "total":

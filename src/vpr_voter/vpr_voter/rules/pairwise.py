@@ -54,17 +54,18 @@ def support(p: Profile) -> np.ndarray:
     return _exact(p, np.where(pair, n, 0.0))
 
 
-def _margin_block(p: Profile, start: int, stop: int) -> np.ndarray:
-    """(stop - start, C, C) margins M[a, b] = s[a] - s[b] + B[a, b] - B[b, a] of frames start..stop-1;
-    0 on the diagonal and for non-candidates.
+def _margin_block(p: Profile, start: int, stop: int, width: int | None = None) -> np.ndarray:
+    """(stop - start, c, c) margins M[a, b] = s[a] - s[b] + B[a, b] - B[b, a] of frames start..stop-1
+    for the first c = `width` candidate labels (default all C; a frame's candidates are labels
+    0..count-1); 0 on the diagonal and for non-candidates.
 
     B - B^T comes from one bincount over every ballot's pairs in both orders (+w for a above b, -w
     for b below a), so no transposed copy is made."""
-    c = p.candidates
+    c = p.candidates if width is None else width
     k = p.slot_label.shape[2]
     n = stop - start
-    valid = p.valid[start:stop]
-    s = np.where(valid, _ranking_weight_of(p, start, stop), 0.0)
+    valid = p.valid[start:stop, :c]
+    s = np.where(valid, _ranking_weight_of(p, start, stop)[:, :c], 0.0)
     if k < 2:
         m = np.zeros((n, c, c))
     else:
@@ -90,14 +91,17 @@ def margins(p: Profile) -> np.ndarray:
 
 def margin_totals(p: Profile, chunk: int = 32) -> tuple[np.ndarray, np.ndarray]:
     """(F, C) wins less losses and (F, C) margin sums of each candidate against the others, from
-    the margins of `chunk` frames at a time (each block stays in cache; only the sums are kept)."""
+    the margins of `chunk` frames at a time (each block stays in cache; only the sums are kept).
+    Non-candidates get 0."""
     net = np.zeros(p.valid.shape)
     total = np.zeros(p.valid.shape)
+    counts = p.valid.sum(axis=1)
     for start in range(0, p.frames, chunk):
         stop = min(start + chunk, p.frames)
-        m = _margin_block(p, start, stop)
-        net[start:stop] = np.count_nonzero(m > 0, axis=2) - np.count_nonzero(m < 0, axis=2)
-        total[start:stop] = m.sum(axis=2)
+        width = max(int(counts[start:stop].max()), 1)  # the block's widest frame, not the batch's
+        m = _margin_block(p, start, stop, width)
+        net[start:stop, :width] = np.count_nonzero(m > 0, axis=2) - np.count_nonzero(m < 0, axis=2)
+        total[start:stop, :width] = m.sum(axis=2)
     return net, total
 
 
