@@ -15,17 +15,14 @@ KEMENY_MAX_CANDIDATES = 10
 
 def _above(p: Profile) -> np.ndarray:
     """(F, C, C) B[a, b]: weight of the voters that rank both a and b, a above b (one bincount over
-    every ballot's pairs of positions)."""
+    every ballot's pairs of places)."""
     c = p.candidates
-    k = p.slot_label.shape[2]
-    if k < 2:
+    pairs = _pair_list(p)
+    if pairs is None:
         return np.zeros((p.frames, c, c))
-    upper, lower = np.triu_indices(k, 1)
-    both = p.present[:, :, lower]
-    frame = np.arange(p.frames)[:, None, None] * (c * c)
-    flat = (frame + p.slot_label[:, :, upper] * c + p.slot_label[:, :, lower])[both]
-    weight = np.broadcast_to(p.weights[..., None], both.shape)[both]
-    return np.bincount(flat, weights=weight, minlength=p.frames * c * c).reshape(p.frames, c, c)
+    frame, high, low, weight = pairs
+    out = np.bincount(frame * (c * c) + high * c + low, weights=weight, minlength=p.frames * c * c)
+    return out.astype(np.float64, copy=False).reshape(p.frames, c, c)
 
 
 def _ranking_weight_of(p: Profile, start: int, stop: int) -> np.ndarray:
@@ -39,7 +36,7 @@ def _ranking_weight_of(p: Profile, start: int, stop: int) -> np.ndarray:
 
 def _ranking_weight(p: Profile) -> np.ndarray:
     """(F, C) s[a]: weight of the voters that rank a."""
-    return p.weighted_slot_sum(np.ones(p.slot_label.shape))
+    return _ranking_weight_of(p, 0, p.frames)
 
 
 def _exact(p: Profile, x: np.ndarray) -> np.ndarray:
@@ -54,28 +51,37 @@ def support(p: Profile) -> np.ndarray:
     return _exact(p, np.where(pair, n, 0.0))
 
 
-def _margin_block(p: Profile, start: int, stop: int, width: int | None = None) -> np.ndarray:
-    """(stop - start, c, c) margins M[a, b] = s[a] - s[b] + B[a, b] - B[b, a] of frames start..stop-1
-    for the first c = `width` candidate labels (default all C; a frame's candidates are labels
-    0..count-1); 0 on the diagonal and for non-candidates.
-
-    B - B^T comes from one bincount over every ballot's pairs in both orders (+w for a above b, -w
-    for b below a), so no transposed copy is made."""
-    c = p.candidates if width is None else width
+def _pair_list(p: Profile) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    """Every ballot's pairs of places as flat arrays (frame, label above, label below, the voter's
+    weight), in frame order; None when ballots have fewer than two places."""
     k = p.slot_label.shape[2]
-    n = stop - start
+    if k < 2:
+        return None
+    upper, lower = np.triu_indices(k, 1)
+    both = p.present[:, :, lower]  # the lower place is ranked, so the upper one is too
+    frame = np.broadcast_to(np.arange(p.frames)[:, None, None], both.shape)[both]
+    weight = np.broadcast_to(p.weights[..., None], both.shape)[both]
+    return frame, p.slot_label[:, :, upper][both], p.slot_label[:, :, lower][both], weight
+
+
+def _margin_block(p: Profile, pairs, start: int, stop: int, width: int) -> np.ndarray:
+    """(stop - start, c, c) margins M[a, b] = s[a] - s[b] + B[a, b] - B[b, a] of frames start..stop-1
+    for the first c = `width` candidate labels (a frame's candidates are labels 0..count-1); 0 on the
+    diagonal and for non-candidates.
+
+    B - B^T comes from one bincount over the block's pairs in both orders (+w for a above b, -w for
+    b below a), so no transposed copy is made."""
+    c, n = width, stop - start
     valid = p.valid[start:stop, :c]
     s = np.where(valid, _ranking_weight_of(p, start, stop)[:, :c], 0.0)
-    if k < 2:
+    if pairs is None:
         m = np.zeros((n, c, c))
     else:
-        upper, lower = np.triu_indices(k, 1)
-        both = p.present[start:stop, :, lower]
-        frame = np.broadcast_to(np.arange(n)[:, None, None] * (c * c), both.shape)[both]
-        labels = p.slot_label[start:stop]
-        high, low = labels[:, :, upper][both], labels[:, :, lower][both]
-        weight = np.broadcast_to(p.weights[start:stop, :, None], both.shape)[both]
-        keys = np.concatenate([frame + high * c + low, frame + low * c + high])
+        frame, high, low, weight = pairs
+        first, last = np.searchsorted(frame, [start, stop])
+        base = (frame[first:last] - start) * (c * c)
+        high, low, weight = high[first:last], low[first:last], weight[first:last]
+        keys = np.concatenate([base + high * c + low, base + low * c + high])
         m = np.bincount(keys, weights=np.concatenate([weight, -weight]), minlength=n * c * c)
         m = m.astype(np.float64, copy=False).reshape(n, c, c)  # (an empty bincount is int64)
     m += s[:, :, None]
@@ -86,7 +92,7 @@ def _margin_block(p: Profile, start: int, stop: int, width: int | None = None) -
 
 def margins(p: Profile) -> np.ndarray:
     """(F, C, C) M[a, b] = s[a] - s[b] + B[a, b] - B[b, a]; 0 on the diagonal and for non-candidates."""
-    return _margin_block(p, 0, p.frames)
+    return _margin_block(p, _pair_list(p), 0, p.frames, p.candidates)
 
 
 def margin_totals(p: Profile, chunk: int = 32) -> tuple[np.ndarray, np.ndarray]:
@@ -95,11 +101,12 @@ def margin_totals(p: Profile, chunk: int = 32) -> tuple[np.ndarray, np.ndarray]:
     Non-candidates get 0."""
     net = np.zeros(p.valid.shape)
     total = np.zeros(p.valid.shape)
+    pairs = _pair_list(p)
     counts = p.valid.sum(axis=1)
     for start in range(0, p.frames, chunk):
         stop = min(start + chunk, p.frames)
         width = max(int(counts[start:stop].max()), 1)  # the block's widest frame, not the batch's
-        m = _margin_block(p, start, stop, width)
+        m = _margin_block(p, pairs, start, stop, width)
         net[start:stop, :width] = np.count_nonzero(m > 0, axis=2) - np.count_nonzero(m < 0, axis=2)
         total[start:stop, :width] = m.sum(axis=2)
     return net, total
