@@ -1,5 +1,7 @@
-"""The single-frame API's fast path for the paper's five rules: plain Python over one frame's
-ballots (N x K is small), with numpy only for the pairwise margins.
+"""The single-frame API's fast path for the paper's five rules, sized for one frame (N x K ~ 80
+ballot places): the ballots as flat slot arrays (an (N, K) layout when every ballot is full),
+validated and relabelled in a few numpy calls; counts and margins with bincount; the elimination
+rounds of IRV and the contingent vote in plain Python, moving only the ballots that transfer.
 
 It implements exactly the definitions of `rules` (same scores, same tie-break order, same rounding),
 so its answers equal the batch API's; `tests/test_rules.py` checks that on random frames.

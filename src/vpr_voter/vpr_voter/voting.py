@@ -60,7 +60,7 @@ def vote(
 ) -> VoteResult:
     """One frame: `ballots` is a sequence of (ids best first, scores) pairs, one per voter.
 
-    The paper's five rules take a plain-Python fast path (`single_frame`) with the same answers."""
+    The paper's five rules take a fast path sized for one frame (`single_frame`) with the same answers."""
     get_rule(rule)
     if rule in single_frame.RULE_FUNCTIONS and not options:
         return single_frame.RULE_FUNCTIONS[rule](single_frame.Frame(ballots, weights, parse_tie_break(tie_break)))
