@@ -208,3 +208,20 @@ def test_kemeny_refuses_beyond_its_bound_with_advice():
     big_cycle = [(rng.permutation(30)[:12], np.linspace(1, 0, 12)) for _ in range(9)]
     with pytest.raises(ValueError, match="exact only up to 10 candidates.*Lower top_k"):
         vote("kemeny", big_cycle)
+
+
+def test_margin_totals_equal_the_sums_of_the_full_margin_matrix():
+    """The blocked, compare-based path (integer weights) and the rounded path (other weights) both
+    equal wins less losses and margin sums read off the full (F, C, C) margins."""
+    from vpr_voter.profile import build_profile
+    from vpr_voter.rules.pairwise import margin_totals, margins
+
+    rng = np.random.default_rng(23)
+    for weights in (None, [2, 0, 1, 3, 1], [0.3, 1.7, 0.9, 1.0, 0.25]):
+        ids, scores = random_batch(rng, 70, 5, 4, 25)
+        p = build_profile(ids, scores, weights)
+        m = margins(p)
+        net, total = margin_totals(p, chunk=16)  # several blocks of different widths
+        expected_net = np.count_nonzero(m > 0, axis=2) - np.count_nonzero(m < 0, axis=2)
+        assert np.array_equal(net, np.where(p.valid, expected_net, 0))
+        assert np.allclose(total, np.where(p.valid, m.sum(axis=2), 0.0), rtol=0, atol=1e-9)

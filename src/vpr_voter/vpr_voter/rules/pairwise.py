@@ -64,28 +64,35 @@ def _pair_list(p: Profile) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarr
     return frame, p.slot_label[:, :, upper][both], p.slot_label[:, :, lower][both], weight
 
 
-def _margin_block(p: Profile, pairs, start: int, stop: int, width: int) -> np.ndarray:
-    """(stop - start, c, c) margins M[a, b] = s[a] - s[b] + B[a, b] - B[b, a] of frames start..stop-1
-    for the first c = `width` candidate labels (a frame's candidates are labels 0..count-1); 0 on the
-    diagonal and for non-candidates.
+def _lead_block(p: Profile, pairs, start: int, stop: int, width: int) -> tuple[np.ndarray, np.ndarray]:
+    """X[a, b] = s[a] + B[a, b] - B[b, a] for frames start..stop-1 and the first c = `width`
+    candidate labels (a frame's candidates are labels 0..count-1), with s (0 for non-candidates):
+    the margin is M[a, b] = X[a, b] - s[b].
 
     B - B^T comes from one bincount over the block's pairs in both orders (+w for a above b, -w for
     b below a), so no transposed copy is made."""
     c, n = width, stop - start
-    valid = p.valid[start:stop, :c]
-    s = np.where(valid, _ranking_weight_of(p, start, stop)[:, :c], 0.0)
+    s = np.where(p.valid[start:stop, :c], _ranking_weight_of(p, start, stop)[:, :c], 0.0)
     if pairs is None:
-        m = np.zeros((n, c, c))
+        x = np.zeros((n, c, c))
     else:
         frame, high, low, weight = pairs
         first, last = np.searchsorted(frame, [start, stop])
         base = (frame[first:last] - start) * (c * c)
         high, low, weight = high[first:last], low[first:last], weight[first:last]
         keys = np.concatenate([base + high * c + low, base + low * c + high])
-        m = np.bincount(keys, weights=np.concatenate([weight, -weight]), minlength=n * c * c)
-        m = m.astype(np.float64, copy=False).reshape(n, c, c)  # (an empty bincount is int64)
-    m += s[:, :, None]
+        x = np.bincount(keys, weights=np.concatenate([weight, -weight]), minlength=n * c * c)
+        x = x.astype(np.float64, copy=False).reshape(n, c, c)  # (an empty bincount is int64)
+    x += s[:, :, None]
+    return x, s
+
+
+def _margin_block(p: Profile, pairs, start: int, stop: int, width: int) -> np.ndarray:
+    """(stop - start, c, c) margins M[a, b] = s[a] - s[b] + B[a, b] - B[b, a] (see `_lead_block`);
+    0 on the diagonal and for non-candidates."""
+    m, s = _lead_block(p, pairs, start, stop, width)
     m -= s[:, None, :]
+    valid = p.valid[start:stop, :width]
     m *= valid[:, :, None] & valid[:, None, :]
     return _exact(p, m)
 
@@ -98,7 +105,11 @@ def margins(p: Profile) -> np.ndarray:
 def margin_totals(p: Profile, chunk: int = 32) -> tuple[np.ndarray, np.ndarray]:
     """(F, C) wins less losses and (F, C) margin sums of each candidate against the others, from
     the margins of `chunk` frames at a time (each block stays in cache; only the sums are kept).
-    Non-candidates get 0."""
+    Non-candidates get 0.
+
+    With integer weights every value is an exact integer, so the signs of M = X - s[b] are read
+    by comparing X with s[b] and the non-candidate columns (where X = s[a] > 0) are taken back out
+    by count, sparing two passes over each block; other weights go through the rounded margins."""
     net = np.zeros(p.valid.shape)
     total = np.zeros(p.valid.shape)
     pairs = _pair_list(p)
@@ -106,9 +117,20 @@ def margin_totals(p: Profile, chunk: int = 32) -> tuple[np.ndarray, np.ndarray]:
     for start in range(0, p.frames, chunk):
         stop = min(start + chunk, p.frames)
         width = max(int(counts[start:stop].max()), 1)  # the block's widest frame, not the batch's
-        m = _margin_block(p, pairs, start, stop, width)
-        net[start:stop, :width] = np.count_nonzero(m > 0, axis=2) - np.count_nonzero(m < 0, axis=2)
-        total[start:stop, :width] = m.sum(axis=2)
+        if p.integral_weights:
+            x, s = _lead_block(p, pairs, start, stop, width)
+            outside = (width - counts[start:stop])[:, None]  # non-candidate columns of each frame
+            column = s[:, None, :]
+            wins = np.count_nonzero(x > column, axis=2) - outside
+            block_net = wins - np.count_nonzero(x < column, axis=2)
+            block_total = x.sum(axis=2) - outside * s - s.sum(axis=1, keepdims=True)
+            valid = p.valid[start:stop, :width]
+            net[start:stop, :width] = np.where(valid, block_net, 0)
+            total[start:stop, :width] = np.where(valid, block_total, 0.0)
+        else:
+            m = _margin_block(p, pairs, start, stop, width)
+            net[start:stop, :width] = np.count_nonzero(m > 0, axis=2) - np.count_nonzero(m < 0, axis=2)
+            total[start:stop, :width] = m.sum(axis=2)
     return net, total
 
 
