@@ -29,10 +29,12 @@ def graph(in_domain, tmp_path):
 
 
 def start_techniques(graph: Graph) -> None:
-    graph.technique("hog", technique="hog", reference=str(BAG), top_k=10)
-    graph.technique("sad", technique="sad", reference=str(BAG), top_k=10)
+    """Reliable image subscriptions: with sensor-data QoS (best effort) Fast DDS can lose a frame to every
+    subscriber at once, e.g. while a technique process joins mid-run, and these tests count frames."""
+    graph.technique("hog", technique="hog", reference=str(BAG), top_k=10, image_qos="reliable")
+    graph.technique("sad", technique="sad", reference=str(BAG), top_k=10, image_qos="reliable")
     graph.technique("hybridnet", technique="precomputed", label="HybridNet", matrix_path=str(BALLOTS_BAG),
-                    reference_set="corridor/ref", top_k=10)
+                    reference_set="corridor/ref", top_k=10, image_qos="reliable")
 
 
 def by_stamp(messages) -> dict[int, list]:
@@ -81,6 +83,20 @@ def test_every_frame_gets_one_match_and_live_equals_offline_for_every_paper_rule
         recorder.close()
 
 
+def what_is_missing(graph: Graph, recorder: Recorder, frames: int) -> str:
+    """For a failure message: the frames without a match, whose ballots came for them, the logs' tails."""
+    decided = set(by_stamp(recorder.get("/vpr/place_match")))
+    ballots = by_stamp(recorder.get("/vpr/ballots"))
+    lines = []
+    for i in range(frames):
+        stamp = query_stamp_ns(i)
+        if stamp not in decided:
+            lines.append(f"frame {i}: no match; ballots from {sorted(b.technique for b in ballots.get(stamp, []))}")
+    for name in graph.procs:
+        lines.append(f"--- {name} (rc {graph.procs[name].poll()}):\n" + "\n".join(graph.log(name).splitlines()[-15:]))
+    return "\n".join(lines)
+
+
 def set_parameter(recorder: Recorder, node: str, name: str, value: str):
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
@@ -111,7 +127,7 @@ def test_a_killed_technique_is_named_missing_then_counted_back_in_and_the_rule_s
         graph.procs["sad"].wait()
         recorder.wait_for(lambda: any(m.missing == ["sad"] for m in matches()), 30, "a decision without sad")
         time.sleep(2.0)
-        graph.technique("sad", technique="sad", reference=str(BAG), top_k=10)  # restarted
+        graph.technique("sad", technique="sad", reference=str(BAG), top_k=10, image_qos="reliable")  # restarted
         recorder.wait_for(lambda: sum(m.missing == [] for m in matches()[-3:]) == 3 and
                           any(m.missing == ["sad"] for m in matches()), 60, "sad counted back in")
         rejected = set_parameter(recorder, "voter", "rule", "majority")
@@ -119,7 +135,10 @@ def test_a_killed_technique_is_named_missing_then_counted_back_in_and_the_rule_s
         accepted = set_parameter(recorder, "voter", "rule", "borda")
         assert accepted.successful
         switched_at = len(matches())
-        recorder.wait_for(lambda: len(matches()) >= frames, 120, "a match for every frame")
+        try:
+            recorder.wait_for(lambda: len(matches()) >= frames, 120, "a match for every frame")
+        except AssertionError as error:
+            raise AssertionError(f"{error}\n{what_is_missing(graph, recorder, frames)}") from None
         time.sleep(1.5)
         decided = by_stamp(matches())
         assert sorted(decided) == [query_stamp_ns(i) for i in range(frames)]

@@ -65,10 +65,13 @@ def test_bad_frames_are_skipped_with_one_warning_each_and_good_frames_still_get_
     assert log.count("skipping such frames") == 3  # encoding, size (twice: 100 bytes, then step 10), empty
 
 
-def test_a_reference_set_that_cannot_be_loaded_stops_the_node_with_the_reason(graph, tmp_path):
+def test_a_reference_set_that_cannot_be_loaded_or_a_bad_parameter_stops_the_node_with_the_reason(graph, tmp_path):
     proc = graph.technique("hog", technique="hog", reference=str(tmp_path / "nowhere"))
     assert proc.wait(60) != 0
     assert "neither a dataset bag nor a folder of images" in graph.log("hog")
     proc = graph.technique("alexnet", technique="alexnet", reference=str(BAG))
     assert proc.wait(60) != 0
     assert "alexnet needs weights" in graph.log("alexnet")
+    proc = graph.technique("sad", technique="sad", reference=str(BAG), image_qos="fast")
+    assert proc.wait(60) == 2
+    assert "unknown image_qos 'fast'; valid: sensor_data, reliable" in graph.log("sad")

@@ -1,6 +1,7 @@
 """Node `technique`: run one VPR technique on incoming images and publish its top-K ballot.
 
-Subscribes sensor_msgs/Image (sensor-data QoS; or CompressedImage with compressed:=true) and
+Subscribes sensor_msgs/Image (sensor-data QoS, or reliable with image_qos:=reliable; or
+CompressedImage with compressed:=true) and
 publishes vpr_msgs/Ballot (reliable) with the image's header unchanged. Images it cannot decode are
 skipped with one warning per kind of problem every 10 s; a reference set it cannot load stops it
 at start with the reason.
@@ -22,6 +23,7 @@ PARAMETERS = [
     ("reference_set", "name of the reference map in ballots (default: from the bag or folder)"),
     ("image_topic", f"query images (default {QUERY_TOPIC}; {QUERY_COMPRESSED_TOPIC} when compressed)"),
     ("compressed", "subscribe sensor_msgs/CompressedImage instead of Image (default false)"),
+    ("image_qos", "sensor_data (best effort, default) or reliable: no frame lost on a reliable publisher"),
     ("ballot_topic", f"where ballots go (default {BALLOT_TOPIC})"),
     ("device", "cpu or cuda[:N] for the torch techniques (default cpu)"),
     ("cache_dir", "descriptor cache folder (default ~/.cache/vpr-ensemble/descriptors; 'none' = no cache)"),
@@ -31,6 +33,7 @@ PARAMETERS = [
                           "alexnet/netvlad: weights width (netvlad: clusters)"),
 ]
 WARN_EVERY_S = 10.0
+IMAGE_QOS = ("sensor_data", "reliable")
 
 
 def create_node():
@@ -58,6 +61,10 @@ def create_node():
             reference = self.declare_parameter("reference", "").value
             reference_set = self.declare_parameter("reference_set", "").value
             compressed = bool(self.declare_parameter("compressed", False).value)
+            image_qos = self.declare_parameter("image_qos", "sensor_data").value
+            if image_qos not in IMAGE_QOS:
+                self.get_logger().fatal(f"unknown image_qos {image_qos!r}; valid: {', '.join(IMAGE_QOS)}")
+                raise SystemExit(2)
             image_topic = self.declare_parameter("image_topic", QUERY_COMPRESSED_TOPIC if compressed else QUERY_TOPIC).value
             ballot_topic = self.declare_parameter("ballot_topic", BALLOT_TOPIC).value
             device = self.declare_parameter("device", "cpu").value
@@ -86,10 +93,12 @@ def create_node():
             self._last_warning: dict[str, float] = {}
             reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
             self.publisher = self.create_publisher(Ballot, ballot_topic, reliable)
+            image_profile = {"sensor_data": qos_profile_sensor_data,
+                             "reliable": QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)}[image_qos]
             if compressed:
-                self.create_subscription(CompressedImage, image_topic, self.on_compressed, qos_profile_sensor_data)
+                self.create_subscription(CompressedImage, image_topic, self.on_compressed, image_profile)
             else:
-                self.create_subscription(Image, image_topic, self.on_image, qos_profile_sensor_data)
+                self.create_subscription(Image, image_topic, self.on_image, image_profile)
             self.get_logger().info(f"{self.label}: {image_topic} -> {ballot_topic} (top {self.top_k})")
 
         def warn(self, kind: str, text: str) -> None:

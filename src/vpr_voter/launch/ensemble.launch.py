@@ -21,7 +21,8 @@ def nodes(context):
     if ballots:
         techniques += [(name.lower(), {"technique": "precomputed", "label": name, "matrix_path": ballots,
                                        "reference_set": "corridor/ref"}) for name in PAPER_EIGHT]
-    actions = [Node(package="vpr_technique_nodes", executable="technique", name=name, parameters=[params])
+    actions = [Node(package="vpr_technique_nodes", executable="technique", name=name,
+                    parameters=[{**params, "image_qos": "reliable"}])  # the player is reliable: lose no frame
                for name, params in techniques]
     actions.append(Node(package="vpr_voter", executable="voter", name="voter",
                         parameters=[{"rule": rule, "timeout": 2.0}]))
