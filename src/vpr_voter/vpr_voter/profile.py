@@ -109,17 +109,19 @@ def parse_tie_break(tie_break: str | Sequence[str] | None) -> tuple[str, ...]:
     return keys if keys[-1:] == ("id",) else keys + ("id",)
 
 
-def relabel(flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(distinct values ascending, index of each value among them) of non-negative integers:
-    np.unique(flat, return_inverse=True), by a lookup table when the values span a small range."""
+def relabel(flat: np.ndarray, top: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(distinct values ascending, index of each value among them) of non-negative integers whose
+    maximum is `top` (found when not given): np.unique(flat, return_inverse=True), by a lookup
+    table when the values span a small range."""
     if len(flat) == 0:
         return np.zeros(0, np.intp), np.zeros(0, np.intp)
-    top = int(flat.max())
+    if top is None:
+        top = int(flat.max())
     if top > 64 * len(flat) + 4096:
         return np.unique(flat, return_inverse=True)
     seen = np.zeros(top + 1, dtype=bool)
     seen[flat] = True
-    candidates = np.flatnonzero(seen)
+    candidates = seen.nonzero()[0]
     lookup = np.empty(top + 1, dtype=np.intp)
     lookup[candidates] = np.arange(len(candidates))
     return candidates, lookup[flat]

@@ -21,6 +21,13 @@ FAST_RULES = ("plurality", "borda", "condorcet", "contingent", "irv")
 _SCALE = 10.0**SCORE_DECIMALS
 _EMPTY_IDS = np.zeros(0, np.int64)
 _EMPTY_SCORES = np.zeros(0)
+_sum, _min, _max, _nonzero = np.add.reduce, np.minimum.reduce, np.maximum.reduce, np.count_nonzero  # no wrappers
+
+
+def _rounded(x: np.ndarray) -> np.ndarray:
+    """x rounded to SCORE_DECIMALS, bit for bit as np.round(x, SCORE_DECIMALS) (which scales, rints
+    and unscales) without its Python-level wrapper."""
+    return np.rint(x * _SCALE) / _SCALE
 
 
 def _round(x: float) -> float:
@@ -81,18 +88,19 @@ def _pairs(voters: int, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 @lru_cache(maxsize=64)
-def _layout(voters: int, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(lengths, starts, voter, place) of the slots of `voters` ballots of k places each."""
-    arrays = (np.full(voters, k), np.arange(voters) * k, np.repeat(np.arange(voters), k), np.tile(np.arange(k), voters))
+def _layout(voters: int, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(lengths, starts, voter, place, Borda points k - place) of the slots of `voters` ballots of k places each."""
+    place = np.tile(np.arange(k), voters)
+    arrays = (np.full(voters, k), np.arange(voters) * k, np.repeat(np.arange(voters), k), place, (k - place).astype(np.float64))
     for a in arrays:
         a.setflags(write=False)
     return arrays
 
 
-def _square(ballots, w: list[float]) -> tuple[np.ndarray, np.ndarray] | None:
-    """The common frame as (N, K) ids and scores: every voter weighted > 0 ranks the same number
-    K >= 1 of distinct non-negative integer ids with finite scores. None otherwise (the general
-    path then takes the frame, and names any problem)."""
+def _square(ballots, w: list[float]) -> tuple[np.ndarray, np.ndarray, int] | None:
+    """The common frame as (N, K) ids and scores and its highest id: every voter weighted > 0
+    ranks the same number K >= 1 of distinct non-negative integer ids with finite scores. None
+    otherwise (the general path then takes the frame, and names any problem)."""
     if min(w) <= 0:
         return None
     try:
@@ -102,12 +110,22 @@ def _square(ballots, w: list[float]) -> tuple[np.ndarray, np.ndarray] | None:
         return None
     if ids.ndim != 2 or ids.shape != scores.shape or ids.shape[1] == 0 or ids.dtype.kind not in "iu":
         return None
-    if not np.isfinite(scores).all() or ids.min() < 0:
-        return None
     ordered = np.sort(ids, axis=1)
-    if (ordered[:, 1:] == ordered[:, :-1]).any():
+    # a finite sum means finite scores (NaN and inf propagate; an overflow only sends the frame on)
+    if not math.isfinite(_sum(scores, None)) or _min(ordered[:, 0]) < 0 or _nonzero(ordered[:, 1:] == ordered[:, :-1]):
         return None
-    return ids, scores
+    return ids, scores, int(_max(ordered[:, -1]))
+
+
+def _normalised(scores: np.ndarray) -> np.ndarray:
+    """(N, K) scores min-max normalised per ballot; a ballot of equal scores gets 1 everywhere."""
+    lo = _min(scores, 1, keepdims=True)
+    spread = _max(scores, 1, keepdims=True) - lo
+    if _nonzero(spread) == len(spread):
+        return (scores - lo) / spread
+    norm = np.ones_like(scores)
+    np.divide(scores - lo, spread, out=norm, where=spread > 0)
+    return norm
 
 
 class Frame:
@@ -118,20 +136,23 @@ class Frame:
     candidates (`ids`) are the union of their ids; `priority` is each label's tie-break position."""
 
     __slots__ = ("ids", "label", "voter", "place", "lengths", "starts", "weights", "slot_weight", "priority",
-                 "order", "voting_weight", "all_weight", "integral", "_lists")
+                 "order", "voting_weight", "all_weight", "integral", "unit", "points", "_lists")
 
     def __init__(self, ballots: Sequence[tuple[Sequence[int], Sequence[float]]], weights, chain: tuple[str, ...]):
         if len(ballots) == 0:
             raise ValueError("no ballots: a vote needs at least one ballot")
         w = _weights(weights, len(ballots))
         self.all_weight = sum(w)
-        self.integral = all(x == int(x) for x in w)
+        self.unit = min(w) == max(w) == 1.0
+        self.integral = self.unit or all(x == int(x) for x in w)
         self._lists = None
         square = _square(ballots, w)
         if square is not None:  # the fast path: no ragged or zero-weight ballots, input valid
-            flat, scores = square[0].ravel().astype(np.int64, copy=False), square[1].ravel()
+            ids, scores, top = square
+            flat = ids.ravel()
             self.weights = np.array(w)
-            self.lengths, self.starts, self.voter, self.place = _layout(*square[0].shape)
+            self.lengths, self.starts, self.voter, self.place, self.points = _layout(*ids.shape)
+            norm = _normalised(scores).ravel() if chain[0] == "total" else None
         else:
             voters, flat, scores, lengths = self._general(ballots, w)
             self.weights = np.array([w[i] for i in voters])
@@ -139,27 +160,34 @@ class Frame:
                 self.voting_weight = 0.0
                 self.ids = _EMPTY_IDS
                 return
+            top = int(_max(flat))
             self.lengths = lengths
             self.starts = np.cumsum(lengths) - lengths
             self.voter = np.repeat(np.arange(len(voters)), lengths)
             self.place = np.arange(len(flat)) - self.starts[self.voter]
-        self.voting_weight = float(self.weights.sum())
+            self.points = (self.lengths[self.voter] - self.place).astype(np.float64)
+            norm = self._normalised_ragged(scores) if chain[0] == "total" else None
+        self.voting_weight = float(len(self.weights)) if self.unit else float(_sum(self.weights))
         self.slot_weight = self.weights[self.voter]
-        ids, self.label = relabel(flat)
+        ids, self.label = relabel(flat, top)
         self.ids = ids.astype(np.int64, copy=False)
         count = len(self.ids)
-        if chain[0] == "total":
-            lo = np.minimum.reduceat(scores, self.starts)
-            spread = np.maximum.reduceat(scores, self.starts) - lo
-            flat_spread = spread[self.voter]
-            norm = np.ones(len(flat))
-            np.divide(scores - lo[self.voter], flat_spread, out=norm, where=flat_spread > 0)
-            total = np.bincount(self.label, weights=self.slot_weight * norm, minlength=count)
-            self.order = np.argsort(-np.round(total, SCORE_DECIMALS), kind="stable")  # ties: ascending id
+        if norm is not None:
+            total = np.bincount(self.label, weights=norm if self.unit else self.slot_weight * norm, minlength=count)
+            self.order = (-_rounded(total)).argsort(kind="stable")  # ties: ascending id
             self.priority = np.empty(count, dtype=np.intp)
             self.priority[self.order] = np.arange(count)
         else:
             self.order = self.priority = np.arange(count)
+
+    def _normalised_ragged(self, scores: np.ndarray) -> np.ndarray:
+        """Slot scores min-max normalised per ballot (ballots of any length >= 1)."""
+        lo = np.minimum.reduceat(scores, self.starts)
+        spread = np.maximum.reduceat(scores, self.starts) - lo
+        flat_spread = spread[self.voter]
+        norm = np.ones(len(scores))
+        np.divide(scores - lo[self.voter], flat_spread, out=norm, where=flat_spread > 0)
+        return norm
 
     @staticmethod
     def _general(ballots, w: list[float]) -> tuple[list[int], np.ndarray, np.ndarray, np.ndarray]:
@@ -190,9 +218,10 @@ class Frame:
     def empty(self, rule: str) -> VoteResult:
         return VoteResult(rule, NO_DECISION, 0.0, _EMPTY_IDS, _EMPTY_SCORES)
 
-    def result(self, rule: str, score: np.ndarray, confidence: float) -> VoteResult:
-        """Rank every candidate by (rounded score, tie-break) and package the outcome."""
-        key = np.round(score, SCORE_DECIMALS)
+    def result(self, rule: str, score: np.ndarray, confidence: float, whole: bool = False) -> VoteResult:
+        """Rank every candidate by (rounded score, tie-break) and package the outcome; `whole`:
+        the scores are whole numbers (rounding leaves them as they are)."""
+        key = score if whole else _rounded(score)
         ranked = np.lexsort((self.priority, -key))
         confidence = _round(min(max(confidence, 0.0), 1.0))
         return VoteResult(rule, int(self.ids[ranked[0]]), confidence, self.ids[ranked], key[ranked])
@@ -227,14 +256,14 @@ def plurality(f: Frame) -> VoteResult:
     if not len(f.ids):
         return f.empty("plurality")
     counts = np.bincount(f.label[f.starts], weights=f.weights, minlength=len(f.ids))
-    return f.result("plurality", counts, ratio(counts.max(), f.voting_weight))
+    return f.result("plurality", counts, ratio(float(_max(counts)), f.voting_weight), whole=f.integral)
 
 
 def borda(f: Frame) -> VoteResult:
     if not len(f.ids):
         return f.empty("borda")
-    points = np.bincount(f.label, weights=f.slot_weight * (f.lengths[f.voter] - f.place), minlength=len(f.ids))
-    return f.result("borda", points, ratio(points.max(), float(f.weights @ f.lengths)))
+    points = np.bincount(f.label, weights=f.points if f.unit else f.slot_weight * f.points, minlength=len(f.ids))
+    return f.result("borda", points, ratio(float(_max(points)), float(f.weights @ f.lengths)), whole=f.integral)
 
 
 def _margins(f: Frame) -> np.ndarray:
@@ -256,7 +285,7 @@ def _margins(f: Frame) -> np.ndarray:
     x = np.bincount(flat, weights=pair_weights, minlength=c * c).reshape(c, c) if len(flat) else np.zeros((c, c))
     x += np.bincount(f.label, weights=f.slot_weight, minlength=c)[:, None]
     m = x - x.T
-    return m if f.integral else np.round(m, SCORE_DECIMALS)
+    return m if f.integral else _rounded(m)
 
 
 def condorcet(f: Frame) -> VoteResult:
@@ -279,6 +308,7 @@ def irv(f: Frame) -> VoteResult:
     if not len(f.ids):
         return f.empty("irv")
     labels, weights, priority = f.labels, f.weights.tolist(), f.priority.tolist()
+    exact = f.integral  # sums of whole weights are exact in any order: update them as ballots move
     active = set(range(len(f.ids)))
     head = [0] * len(labels)  # each ballot's place of its highest-ranked active candidate
     holders: dict[int, list[int]] = {}  # candidate -> the ballots it heads, in voter order
@@ -317,14 +347,19 @@ def irv(f: Frame) -> VoteResult:
                 head[v] = j
                 if j < len(ballot):
                     holders.setdefault(ballot[j], []).append(v)
+                    if exact:
+                        counts[ballot[j]] = counts.get(ballot[j], 0.0) + weights[v]
                     gained.add(ballot[j])
                 else:
+                    if exact:
+                        continuing -= weights[v]
                     exhausted = True
-        for c in gained:  # sums in voter order, as a count from scratch would add them
-            holders[c].sort()
-            counts[c] = sum(weights[v] for v in holders[c])
-        if exhausted:
-            continuing = sum(weights[v] for v, ballot in enumerate(labels) if head[v] < len(ballot))
+        if not exact:  # sums in voter order, as a count from scratch would add them
+            for c in gained:
+                holders[c].sort()
+                counts[c] = sum(weights[v] for v in holders[c])
+            if exhausted:
+                continuing = sum(weights[v] for v, ballot in enumerate(labels) if head[v] < len(ballot))
     return f.result("irv", np.array(score), confidence)
 
 
