@@ -133,10 +133,12 @@ class Frame:
 
     Only voters with a positive weight and a non-empty ballot are kept: slot arrays `label`,
     `voter`, `place` (0 = first) over their concatenated ballots, `weights` per kept voter. The
-    candidates (`ids`) are the union of their ids; `priority` is each label's tie-break position."""
+    candidates (`ids`) are the union of their ids; `tie` is each label's "total" tie-break key
+    (negated, so lower wins; None when the chain is 'id' alone, ascending label = ascending id),
+    `order` the labels in tie-break order and `priority` each label's position in it."""
 
-    __slots__ = ("ids", "label", "voter", "place", "lengths", "starts", "weights", "slot_weight", "priority",
-                 "order", "voting_weight", "all_weight", "integral", "unit", "points", "_lists")
+    __slots__ = ("ids", "label", "voter", "place", "lengths", "starts", "weights", "slot_weight", "tie",
+                 "_order", "_priority", "voting_weight", "all_weight", "integral", "unit", "points", "_lists")
 
     def __init__(self, ballots: Sequence[tuple[Sequence[int], Sequence[float]]], weights, chain: tuple[str, ...]):
         if len(ballots) == 0:
@@ -145,7 +147,7 @@ class Frame:
         self.all_weight = sum(w)
         self.unit = min(w) == max(w) == 1.0
         self.integral = self.unit or all(x == int(x) for x in w)
-        self._lists = None
+        self._lists = self._order = self._priority = self.tie = None
         square = _square(ballots, w)
         if square is not None:  # the fast path: no ragged or zero-weight ballots, input valid
             ids, scores, top = square
@@ -171,14 +173,24 @@ class Frame:
         self.slot_weight = self.weights[self.voter]
         ids, self.label = relabel(flat, top)
         self.ids = ids.astype(np.int64, copy=False)
-        count = len(self.ids)
         if norm is not None:
-            total = np.bincount(self.label, weights=norm if self.unit else self.slot_weight * norm, minlength=count)
-            self.order = (-_rounded(total)).argsort(kind="stable")  # ties: ascending id
-            self.priority = np.empty(count, dtype=np.intp)
-            self.priority[self.order] = np.arange(count)
-        else:
-            self.order = self.priority = np.arange(count)
+            total = np.bincount(self.label, weights=norm if self.unit else self.slot_weight * norm, minlength=len(self.ids))
+            self.tie = -_rounded(total)
+
+    @property
+    def order(self) -> np.ndarray:
+        if self._order is None:
+            count = len(self.ids)
+            self._order = np.arange(count) if self.tie is None else self.tie.argsort(kind="stable")  # then by id
+        return self._order
+
+    @property
+    def priority(self) -> np.ndarray:
+        if self._priority is None:
+            order = self.order
+            self._priority = np.empty(len(order), dtype=np.intp)
+            self._priority[order] = np.arange(len(order))
+        return self._priority
 
     def _normalised_ragged(self, scores: np.ndarray) -> np.ndarray:
         """Slot scores min-max normalised per ballot (ballots of any length >= 1)."""
@@ -222,7 +234,7 @@ class Frame:
         """Rank every candidate by (rounded score, tie-break) and package the outcome; `whole`:
         the scores are whole numbers (rounding leaves them as they are)."""
         key = score if whole else _rounded(score)
-        ranked = np.lexsort((self.priority, -key))
+        ranked = (-key).argsort(kind="stable") if self.tie is None else np.lexsort((self.tie, -key))
         confidence = _round(min(max(confidence, 0.0), 1.0))
         return VoteResult(rule, int(self.ids[ranked[0]]), confidence, self.ids[ranked], key[ranked])
 
@@ -316,26 +328,27 @@ def irv(f: Frame) -> VoteResult:
         holders.setdefault(ballot[0], []).append(v)
     counts = {c: sum(weights[v] for v in vs) for c, vs in holders.items()}
     continuing = sum(weights)
-    score = [0.0] * len(f.ids)
+    score = [1.0] * len(f.ids)  # what a candidate eliminated in round 1 scores
     confidence = 0.0
     round_no = 0
     while active:
         round_no += 1
-        key = f.rounded(counts)
-        positive = [c for c, x in key.items() if x > 0]
-        if positive:
-            leader = min(positive, key=lambda c: (-key[c], priority[c]))
-            if key[leader] > _round(continuing / 2):
-                for c in active:
-                    score[c] = round_no + 1.0 + counts.get(c, 0.0) / (continuing + 1.0)
-                confidence = ratio(counts[leader], continuing)
-                break
-        removed = active.difference(positive)
+        key = counts if exact else {c: _round(v) for c, v in counts.items()}
+        top = max(key.values(), default=0.0)
+        if top > 0 and top > _round(continuing / 2):  # the leader holds a majority
+            leader = min((c for c, x in key.items() if x == top), key=priority.__getitem__)
+            for c in active:
+                score[c] = round_no + 1.0 + counts.get(c, 0.0) / (continuing + 1.0)
+            confidence = ratio(counts[leader], continuing)
+            break
+        # candidates heading no ballot (whole weights: those without a count) go out at once
+        removed = active.difference(counts if exact else [c for c, x in key.items() if x > 0])
         if not removed:
             fewest = min(key.values())
-            removed = {max((c for c in active if key[c] == fewest), key=priority.__getitem__)}
-        for c in removed:
-            score[c] = float(round_no)
+            removed = {max((c for c, x in key.items() if x == fewest), key=priority.__getitem__)}
+        if round_no > 1:
+            for c in removed:
+                score[c] = float(round_no)
         active -= removed
         gained, exhausted = set(), False
         for e in removed.intersection(holders):  # candidates that head no ballot move none
