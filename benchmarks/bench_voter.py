@@ -1,5 +1,6 @@
 """The voter under load: eight `precomputed` technique nodes replaying the paper's eight techniques
-(bags/corridor_ballots) at 30 frames/s for 60 s, all as separate processes on this machine.
+(bags/corridor_ballots) at 30 frames/s for 60 s, all as separate processes on this machine; the nodes
+subscribe to the (reliable) player with image_qos:=reliable, as the launch files do.
 
 Prints: frames played, ballots expected and received by the voter (lost = the difference), PlaceMatches,
 decision latency from the arrival of a frame's last ballot to the PlaceMatch publish (p50, p99, max,
@@ -50,7 +51,7 @@ def main() -> None:
         procs.append(subprocess.Popen([py, "-m", "vpr_technique_nodes.technique_node", "--ros-args", "-r",
                                        f"__node:={name.lower()}", "-p", "technique:=precomputed", "-p", f"label:={name}",
                                        "-p", f"matrix_path:={bag}", "-p", "cycle:=true", "-p", "reference_set:=corridor/ref",
-                                       "-p", "top_k:=20", "--log-level", "warn"], env=env))
+                                       "-p", "top_k:=20", "-p", "image_qos:=reliable", "--log-level", "warn"], env=env))
     voter = subprocess.Popen([py, "-m", "vpr_voter.voter_node", "--ros-args", "-p", "rule:=condorcet",
                               "-p", f"voters:=[{','.join(EIGHT)}]", "-p", "timeout:=0.5", "--log-level", "warn"], env=env)
     procs.append(voter)
