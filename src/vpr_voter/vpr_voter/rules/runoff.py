@@ -24,10 +24,10 @@ def _finish_standing(score, active, counts, continuing, round_no, frames) -> Non
     score[frames] = np.where(active[frames], round_no + 1.0 + share[frames], score[frames])
 
 
-def irv(p: Profile) -> RuleScores:
-    """Instant-runoff: while no candidate holds a majority, eliminate the one with the fewest first
-    preferences and transfer its ballots. (Candidates with no first preference are eliminated together:
-    removing them changes no count, so this equals removing them one by one.)"""
+def _majority_rounds(p: Profile, losers, until_one: bool = False) -> RuleScores:
+    """Rounds of first preferences until a candidate holds a majority (or, with `until_one`, stands
+    alone); otherwise `losers(p, counts, active, open)` names the (F, C) candidates to eliminate in
+    the frames still open, and they score the round number."""
     active = p.valid.copy()
     score = np.where(p.valid, 0.0, -np.inf)
     confidence = np.zeros(p.frames)
@@ -36,21 +36,36 @@ def irv(p: Profile) -> RuleScores:
     while not done.all():
         round_no += 1
         counts, continuing = _first_preferences(p, active)
-        leader = best(p, counts, active)
-        lead = pick(counts, leader)
-        won = ~done & (rounded(lead) > rounded(continuing / 2))
+        lead = pick(counts, best(p, counts, active))
+        won = rounded(lead) > rounded(continuing / 2)
+        if until_one:
+            won |= active.sum(axis=1) == 1
+        won &= ~done
         _finish_standing(score, active, counts, continuing, round_no, won)
         confidence[won] = safe_ratio(lead, continuing)[won]
         done |= won
-        zero = active & (rounded(counts) == 0) & ~done[:, None]
-        any_zero = zero.any(axis=1)
-        fewest = worst(p, counts, active & ~done[:, None])
-        remove = zero.copy()
-        rows = np.flatnonzero(~done & ~any_zero & (fewest >= 0))
-        remove[rows, fewest[rows]] = True
+        if done.all():
+            break
+        remove = losers(p, counts, active, ~done)
         score[remove] = round_no
         active &= ~remove
     return RuleScores(masked_score(p, score), confidence)
+
+
+def _fewest_first_preferences(p: Profile, counts: np.ndarray, active: np.ndarray, open_: np.ndarray) -> np.ndarray:
+    """IRV's losers: every candidate without a first preference, or else the one with the fewest."""
+    zero = active & (rounded(counts) == 0) & open_[:, None]
+    fewest = worst(p, counts, active & open_[:, None])
+    rows = np.flatnonzero(open_ & ~zero.any(axis=1) & (fewest >= 0))
+    zero[rows, fewest[rows]] = True
+    return zero
+
+
+def irv(p: Profile) -> RuleScores:
+    """Instant-runoff: while no candidate holds a majority, eliminate the one with the fewest first
+    preferences and transfer its ballots. (Candidates with no first preference are eliminated together:
+    removing them changes no count, so this equals removing them one by one.)"""
+    return _majority_rounds(p, _fewest_first_preferences)
 
 
 def contingent(p: Profile) -> RuleScores:
@@ -82,27 +97,16 @@ def coombs(p: Profile) -> RuleScores:
     with the most last places. A ballot's last place among the standing candidates is its lowest-ranked
     one when it ranks them all; otherwise its weight is split evenly among those it leaves unranked.
     Exhausted ballots give no last place."""
-    active = p.valid.copy()
-    score = np.where(p.valid, 0.0, -np.inf)
-    confidence = np.zeros(p.frames)
-    done = ~p.valid.any(axis=1)
-    round_no = 0
-    while not done.all():
-        round_no += 1
-        counts, continuing = _first_preferences(p, active)
-        leader = best(p, counts, active)
-        won = ~done & ((rounded(pick(counts, leader)) > rounded(continuing / 2)) | (active.sum(axis=1) == 1))
-        _finish_standing(score, active, counts, continuing, round_no, won)
-        confidence[won] = safe_ratio(pick(counts, leader), continuing)[won]
-        done |= won
-        if done.all():
-            break
-        last = _last_places(p, active)
-        loser = _most_last_places(p, last, active & ~done[:, None])
-        rows = np.flatnonzero(~done & (loser >= 0))
-        score[rows, loser[rows]] = round_no
-        active[rows, loser[rows]] = False
-    return RuleScores(masked_score(p, score), confidence)
+    return _majority_rounds(p, _most_last_places_losers, until_one=True)
+
+
+def _most_last_places_losers(p: Profile, counts: np.ndarray, active: np.ndarray, open_: np.ndarray) -> np.ndarray:
+    """Coombs' loser in each open frame: the candidate with the most last places."""
+    loser = _most_last_places(p, _last_places(p, active), active & open_[:, None])
+    remove = np.zeros_like(active)
+    rows = np.flatnonzero(open_ & (loser >= 0))
+    remove[rows, loser[rows]] = True
+    return remove
 
 
 def _most_last_places(p: Profile, last: np.ndarray, among: np.ndarray) -> np.ndarray:
