@@ -82,7 +82,7 @@ def main() -> None:
             bytes_per_ref = real.shape[1] * 4
             for n in sizes:
                 if name == "cohog" and n > 1000:
-                    print(f"{name:<9} {'':>9} {'':>10} {n:>6} {'(skipped: ~1.4 ms per reference, see 1,000)':>47}")
+                    print(f"{name:<9} {'':>9} {'':>10} {n:>6} {'(skipped: same cost per reference as at 1,000)':>47}")
                     continue
                 tiles = -(-n // len(real))
                 refs = np.tile(real, (tiles, 1))[:n]
