@@ -48,6 +48,27 @@ def test_irv_and_condorcet_disagree_center_squeeze():
     assert vote("condorcet", profile, weights=weights).confidence == 1.0
 
 
+def test_contingent_final_tie_goes_to_the_tie_break_order_not_the_first_round_leader():
+    """20 leads the first round (2 of 5), 10 is the runner-up on the id tie-break; the final is
+    2 to 2 (the ballot [30, 10] transfers, [40] is exhausted), so the lowest id, 10, wins."""
+    ballots = ballots_of([20], [20], [10], [30, 10], [40])
+    for result in (vote("contingent", ballots, tie_break="id"),
+                   vote_batch("contingent", *padded(ballots), tie_break="id").frame(0)):
+        assert result.winner == 10
+        assert result.ranking.tolist()[:2] == [10, 20]
+        assert result.confidence == 0.5
+
+
+def padded(ballots):
+    """One frame's ballots as (1, N, K) arrays, id -1 padding the short ones."""
+    k = max(len(ids) for ids, _ in ballots)
+    ids = np.full((1, len(ballots), k), -1)
+    scores = np.zeros((1, len(ballots), k))
+    for i, (b_ids, b_scores) in enumerate(ballots):
+        ids[0, i, :len(b_ids)], scores[0, i, :len(b_ids)] = b_ids, b_scores
+    return ids, scores
+
+
 def test_plurality_and_borda_disagree():
     profile = ballots_of([A, B, C], [A, B, C], [A, B, C], [B, C, A], [B, C, A])
     assert vote("plurality", profile).winner == A
@@ -138,6 +159,36 @@ def test_batch_equals_single_frame_on_full_ballots(rule):
             assert np.array_equal(single.scores, framed.scores)
 
 
+FULL_BALLOT_WEIGHTS = {
+    "unit": None,
+    "whole, int8 margins": [3, 1, 2, 1, 4, 2, 1, 1],
+    "whole, int16 margins": [40, 30, 20, 10, 5, 3, 1, 1],  # 2 W > 127
+    "whole, wider than int16": [9000, 9000, 1, 2, 3, 4, 5, 6],
+    "real": [0.7, 1.3, 0.25, 2.0, 1.0, 0.9, 1.1, 0.6],
+}
+
+
+@pytest.mark.parametrize("weights", FULL_BALLOT_WEIGHTS.values(), ids=FULL_BALLOT_WEIGHTS.keys())
+@pytest.mark.parametrize("rule", PAPER_RULES)
+def test_single_frame_fast_path_equals_batch_across_weights_and_shapes(rule, weights):
+    """The paper's rules on full ballots (the single-frame API's fast path) at the benchmark's
+    shape (8 voters, K = 10 of 111 ids) and at small pools (many ties), scores best first or not."""
+    rng = np.random.default_rng(len(rule) + (0 if weights is None else int(sum(weights))))
+    for k, pool, descending, tie_break in [(10, 111, True, "total,id"), (5, 12, False, "total,id"),
+                                           (3, 6, True, "id"), (1, 4, False, "total,id"), (2, 3, True, "total,id")]:
+        ids = np.stack([np.stack([rng.permutation(pool)[:k] for _ in range(8)]) for _ in range(25)])
+        scores = rng.normal(size=ids.shape)
+        if descending:
+            scores = np.sort(scores, axis=2)[:, :, ::-1]
+        batch = vote_batch(rule, ids, scores, weights=weights, tie_break=tie_break)
+        for f in range(len(ids)):
+            single = vote(rule, [(ids[f, i], scores[f, i]) for i in range(8)], weights=weights, tie_break=tie_break)
+            framed = batch.frame(f)
+            assert (single.winner, single.confidence) == (framed.winner, framed.confidence), (k, pool, f)
+            assert single.ranking.tolist() == framed.ranking.tolist(), (k, pool, f)
+            assert np.array_equal(single.scores, framed.scores), (k, pool, f)
+
+
 @pytest.mark.parametrize("rule", rule_names())
 def test_integer_weights_equal_repeated_ballots(rule):
     rng = np.random.default_rng(5 + len(rule))
@@ -211,17 +262,19 @@ def test_kemeny_refuses_beyond_its_bound_with_advice():
 
 
 def test_margin_totals_equal_the_sums_of_the_full_margin_matrix():
-    """The blocked, compare-based path (integer weights) and the rounded path (other weights) both
-    equal wins less losses and margin sums read off the full (F, C, C) margins."""
+    """The blocked small-integer path (whole weights, int8 or int16 margins) and the rounded path
+    (other weights, and whole weights too wide for int16) both equal wins less losses and margin
+    sums read off the full (F, C, C) margins."""
     from vpr_voter.profile import build_profile
     from vpr_voter.rules.pairwise import margin_totals, margins
 
     rng = np.random.default_rng(23)
-    for weights in (None, [2, 0, 1, 3, 1], [0.3, 1.7, 0.9, 1.0, 0.25]):
+    # whole weights: int8 margins (2 W <= 127), int16 (W = 110), wider than int16 (the rounded path)
+    for weights in (None, [2, 0, 1, 3, 1], [40, 30, 20, 15, 5], [9000, 9000, 1, 2, 3], [0.3, 1.7, 0.9, 1.0, 0.25]):
         ids, scores = random_batch(rng, 70, 5, 4, 25)
         p = build_profile(ids, scores, weights)
         m = margins(p)
-        net, total = margin_totals(p, chunk=16)  # several blocks of different widths
+        net, total = margin_totals(p, chunk=8)  # several blocks of different widths
         expected_net = np.count_nonzero(m > 0, axis=2) - np.count_nonzero(m < 0, axis=2)
         assert np.array_equal(net, np.where(p.valid, expected_net, 0))
         assert np.allclose(total, np.where(p.valid, m.sum(axis=2), 0.0), rtol=0, atol=1e-9)

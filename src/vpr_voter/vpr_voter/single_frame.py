@@ -1,7 +1,9 @@
 """The single-frame API's fast path for the paper's five rules, sized for one frame (N x K ~ 80
 ballot places): the ballots as flat slot arrays (an (N, K) layout when every ballot is full),
-validated and relabelled in a few numpy calls; counts and margins with bincount; the elimination
-rounds of IRV and the contingent vote in plain Python, moving only the ballots that transfer.
+validated and relabelled in a few numpy calls; counts with bincount; Condorcet's C x C margins as
+small integers (whole weights) with the margin sums read off the ballots' places; the first round
+of IRV and of the contingent vote over all candidates at once, IRV's later rounds in plain Python
+over the few candidates still standing, moving only the ballots that transfer.
 
 It implements exactly the definitions of `rules` (same scores, same tie-break order, same rounding),
 so its answers equal the batch API's; `tests/test_rules.py` checks that on random frames.
@@ -16,6 +18,7 @@ import numpy as np
 
 from vpr_voter.profile import SCORE_DECIMALS, check_weights, relabel
 from vpr_voter.result import NO_DECISION, VoteResult
+from vpr_voter.rules.pairwise import small_integer_type
 
 FAST_RULES = ("plurality", "borda", "condorcet", "contingent", "irv")
 _SCALE = 10.0**SCORE_DECIMALS
@@ -88,19 +91,23 @@ def _pairs(voters: int, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 @lru_cache(maxsize=64)
-def _layout(voters: int, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(lengths, starts, voter, place, Borda points k - place) of the slots of `voters` ballots of k places each."""
+def _layout(voters: int, k: int) -> tuple[np.ndarray, ...]:
+    """(lengths, starts, voter, place, Borda points k - place, 2 * place) of the slots of `voters`
+    ballots of k places each."""
     place = np.tile(np.arange(k), voters)
-    arrays = (np.full(voters, k), np.arange(voters) * k, np.repeat(np.arange(voters), k), place, (k - place).astype(np.float64))
+    arrays = (np.full(voters, k), np.arange(voters) * k, np.repeat(np.arange(voters), k), place,
+              (k - place).astype(np.float64), 2.0 * place)
     for a in arrays:
         a.setflags(write=False)
     return arrays
 
 
-def _square(ballots, w: list[float]) -> tuple[np.ndarray, np.ndarray, int] | None:
-    """The common frame as (N, K) ids and scores and its highest id: every voter weighted > 0
-    ranks the same number K >= 1 of distinct non-negative integer ids with finite scores. None
-    otherwise (the general path then takes the frame, and names any problem)."""
+def _square(ballots, w: list[float]) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple] | None:
+    """The common frame as (N, K) ids, (N, K) scores, how many ballots rank each id 0..max, and
+    the slots' `_layout`:
+    every voter weighted > 0 ranks the same number K >= 1 of distinct non-negative integer ids
+    (spanning a range that a lookup table can hold) with finite scores. None otherwise (the
+    general path then takes the frame, and names any problem)."""
     if min(w) <= 0:
         return None
     try:
@@ -110,17 +117,29 @@ def _square(ballots, w: list[float]) -> tuple[np.ndarray, np.ndarray, int] | Non
         return None
     if ids.ndim != 2 or ids.shape != scores.shape or ids.shape[1] == 0 or ids.dtype.kind not in "iu":
         return None
-    ordered = np.sort(ids, axis=1)
+    flat = ids.ravel()
     # a finite sum means finite scores (NaN and inf propagate; an overflow only sends the frame on)
-    if not math.isfinite(_sum(scores, None)) or _min(ordered[:, 0]) < 0 or _nonzero(ordered[:, 1:] == ordered[:, :-1]):
+    if not math.isfinite(_sum(scores, None)) or _max(flat) > 64 * len(flat) + 4096:
         return None
-    return ids, scores, int(_max(ordered[:, -1]))
+    try:
+        counts = np.bincount(flat)  # ValueError for a negative id (TypeError for uint64 ids)
+    except (ValueError, TypeError):
+        return None
+    if ids.shape[1] > 1:
+        ordered = np.sort(ids, axis=1)
+        if _nonzero(ordered[:, 1:] == ordered[:, :-1]):  # an id twice in a ballot
+            return None
+    return ids, scores, counts, _layout(*ids.shape)
 
 
 def _normalised(scores: np.ndarray) -> np.ndarray:
     """(N, K) scores min-max normalised per ballot; a ballot of equal scores gets 1 everywhere."""
-    lo = _min(scores, 1, keepdims=True)
-    spread = _max(scores, 1, keepdims=True) - lo
+    if _nonzero(scores[:, 1:] > scores[:, :-1]):  # not every ballot's scores descend: search the extremes
+        lo = _min(scores, 1, keepdims=True)
+        spread = _max(scores, 1, keepdims=True) - lo
+    else:  # best first, as a ranking's scores usually are: the extremes are the ends
+        lo = scores[:, -1:]
+        spread = scores[:, :1] - lo
     if _nonzero(spread) == len(spread):
         return (scores - lo) / spread
     norm = np.ones_like(scores)
@@ -132,13 +151,14 @@ class Frame:
     """One frame's ballots with candidate labels 0..C-1 in ascending id order.
 
     Only voters with a positive weight and a non-empty ballot are kept: slot arrays `label`,
-    `voter`, `place` (0 = first) over their concatenated ballots, `weights` per kept voter. The
-    candidates (`ids`) are the union of their ids; `tie` is each label's "total" tie-break key
-    (negated, so lower wins; None when the chain is 'id' alone, ascending label = ascending id),
-    `order` the labels in tie-break order and `priority` each label's position in it."""
+    `voter`, `place` (0 = first) over their concatenated ballots, `weights` per kept voter (also
+    as `weight_list`; `slot_weight` per slot, None for unit weights), `k` the common ballot length
+    (0 when lengths differ). The candidates (`ids`) are the union of their ids; `tie` is each
+    label's "total" tie-break key (negated and rounded, so lower wins; None when the chain is 'id'
+    alone, ascending label = ascending id)."""
 
-    __slots__ = ("ids", "label", "voter", "place", "lengths", "starts", "weights", "slot_weight", "tie",
-                 "_order", "_priority", "voting_weight", "all_weight", "integral", "unit", "points", "_lists")
+    __slots__ = ("ids", "label", "voter", "place", "lengths", "starts", "weights", "weight_list", "slot_weight", "tie", "k",
+                 "voting_weight", "all_weight", "integral", "unit", "points", "_lists", "_tie_key")
 
     def __init__(self, ballots: Sequence[tuple[Sequence[int], Sequence[float]]], weights, chain: tuple[str, ...]):
         if len(ballots) == 0:
@@ -147,50 +167,41 @@ class Frame:
         self.all_weight = sum(w)
         self.unit = min(w) == max(w) == 1.0
         self.integral = self.unit or all(x == int(x) for x in w)
-        self._lists = self._order = self._priority = self.tie = None
+        self._lists = self._tie_key = self.tie = None
         square = _square(ballots, w)
         if square is not None:  # the fast path: no ragged or zero-weight ballots, input valid
-            ids, scores, top = square
+            ids, scores, counts, layout = square
             flat = ids.ravel()
-            self.weights = np.array(w)
-            self.lengths, self.starts, self.voter, self.place, self.points = _layout(*ids.shape)
+            self.weight_list, self.weights = w, np.array(w)
+            self.k = ids.shape[1]
+            self.lengths, self.starts, self.voter, self.place, self.points = layout[:5]
+            candidates = counts.nonzero()[0]
+            lookup = np.empty(len(counts), dtype=np.intp)
+            lookup[candidates] = np.arange(len(candidates))
+            self.ids, self.label = candidates, lookup[flat]
             norm = _normalised(scores).ravel() if chain[0] == "total" else None
         else:
             voters, flat, scores, lengths = self._general(ballots, w)
-            self.weights = np.array([w[i] for i in voters])
+            self.weight_list = [w[i] for i in voters]
+            self.weights = np.array(self.weight_list)
             if not voters:
                 self.voting_weight = 0.0
                 self.ids = _EMPTY_IDS
                 return
-            top = int(_max(flat))
             self.lengths = lengths
+            self.k = int(lengths[0]) if _min(lengths) == _max(lengths) else 0
             self.starts = np.cumsum(lengths) - lengths
             self.voter = np.repeat(np.arange(len(voters)), lengths)
             self.place = np.arange(len(flat)) - self.starts[self.voter]
             self.points = (self.lengths[self.voter] - self.place).astype(np.float64)
             norm = self._normalised_ragged(scores) if chain[0] == "total" else None
+            ids, self.label = relabel(flat, int(_max(flat)))
+            self.ids = ids.astype(np.int64, copy=False)
         self.voting_weight = float(len(self.weights)) if self.unit else float(_sum(self.weights))
-        self.slot_weight = self.weights[self.voter]
-        ids, self.label = relabel(flat, top)
-        self.ids = ids.astype(np.int64, copy=False)
+        self.slot_weight = None if self.unit else self.weights[self.voter]
         if norm is not None:
             total = np.bincount(self.label, weights=norm if self.unit else self.slot_weight * norm, minlength=len(self.ids))
-            self.tie = -_rounded(total)
-
-    @property
-    def order(self) -> np.ndarray:
-        if self._order is None:
-            count = len(self.ids)
-            self._order = np.arange(count) if self.tie is None else self.tie.argsort(kind="stable")  # then by id
-        return self._order
-
-    @property
-    def priority(self) -> np.ndarray:
-        if self._priority is None:
-            order = self.order
-            self._priority = np.empty(len(order), dtype=np.intp)
-            self._priority[order] = np.arange(len(order))
-        return self._priority
+            self.tie = np.rint(total * -_SCALE) / _SCALE  # -round(total): the highest total wins a tie
 
     def _normalised_ragged(self, scores: np.ndarray) -> np.ndarray:
         """Slot scores min-max normalised per ballot (ballots of any length >= 1)."""
@@ -227,34 +238,56 @@ class Frame:
             self._lists = [flat[s:s + n] for s, n in zip(self.starts.tolist(), self.lengths.tolist())]
         return self._lists
 
+    @property
+    def tie_key(self):
+        """key(label): the tie-break order as a sort key (the lowest key wins a tie)."""
+        if self._tie_key is None:
+            if self.tie is None:
+                self._tie_key = int
+            else:
+                tie = self.tie.tolist()
+                self._tie_key = lambda c: (tie[c], c)
+        return self._tie_key
+
+    @property
+    def support(self) -> np.ndarray:
+        """s[c]: the weight of the voters that rank candidate c."""
+        return np.bincount(self.label, weights=None if self.unit else self.slot_weight, minlength=len(self.ids))
+
+    def first_places(self) -> np.ndarray:
+        """The label at the top of every kept ballot, in voter order."""
+        return self.label[::self.k] if self.k else self.label[self.starts]
+
     def empty(self, rule: str) -> VoteResult:
         return VoteResult(rule, NO_DECISION, 0.0, _EMPTY_IDS, _EMPTY_SCORES)
 
-    def result(self, rule: str, score: np.ndarray, confidence: float, whole: bool = False) -> VoteResult:
-        """Rank every candidate by (rounded score, tie-break) and package the outcome; `whole`:
-        the scores are whole numbers (rounding leaves them as they are)."""
+    def ranking(self, score: np.ndarray, whole: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """(labels best first by (rounded score, tie-break), the rounded scores); `whole`: the
+        scores are already rounded (whole numbers, or rounded by the rule)."""
         key = score if whole else _rounded(score)
-        ranked = (-key).argsort(kind="stable") if self.tie is None else np.lexsort((self.tie, -key))
-        confidence = _round(min(max(confidence, 0.0), 1.0))
-        return VoteResult(rule, int(self.ids[ranked[0]]), confidence, self.ids[ranked], key[ranked])
+        return (-key).argsort(kind="stable") if self.tie is None else np.lexsort((self.tie, -key)), key
 
-    def best(self, key: dict[int, float], among) -> int:
-        """The label in `among` with the highest rounded key (missing = 0), ties by priority."""
-        priority = self.priority
-        return min(among, key=lambda c: (-key.get(c, 0.0), priority[c]))
+    def outcome(self, rule: str, ranked: np.ndarray, key: np.ndarray, confidence: float) -> VoteResult:
+        ids = self.ids[ranked]
+        return VoteResult(rule, int(ids[0]), _round(min(max(confidence, 0.0), 1.0)), ids, key[ranked])
 
-    def first_preferences(self, active) -> tuple[dict[int, float], float]:
-        """Weight of the voters whose highest-ranked active candidate is each label (only labels
-        with some), and the weight of the ballots still continuing."""
-        counts: dict[int, float] = {}
-        continuing = 0.0
-        for wi, labels in zip(self.weights.tolist(), self.labels):
-            for c in labels:
-                if active is None or c in active:
-                    counts[c] = counts.get(c, 0.0) + wi
-                    continuing += wi
-                    break
-        return counts, continuing
+    def result(self, rule: str, score: np.ndarray, confidence: float, whole: bool = False) -> VoteResult:
+        """Rank every candidate by (rounded score, tie-break) and package the outcome."""
+        ranked, key = self.ranking(score, whole)
+        return self.outcome(rule, ranked, key, confidence)
+
+    def first_in_order(self, among: np.ndarray) -> int:
+        """The label of `among` (ascending labels) that comes first in tie-break order."""
+        if len(among) == 1 or self.tie is None:
+            return int(among[0])
+        return int(among[self.tie[among].argmin()])  # the lowest key; equal keys: the lowest label
+
+    def earlier(self, a: int, b: int) -> bool:
+        """Whether label a comes before label b in tie-break order."""
+        if self.tie is None:
+            return a < b
+        ta, tb = self.tie[a], self.tie[b]
+        return ta < tb or (ta == tb and a < b)
 
     def rounded(self, counts: dict[int, float]) -> dict[int, float]:
         return counts if self.integral else {c: _round(v) for c, v in counts.items()}
@@ -267,7 +300,7 @@ def ratio(num: float, den: float) -> float:
 def plurality(f: Frame) -> VoteResult:
     if not len(f.ids):
         return f.empty("plurality")
-    counts = np.bincount(f.label[f.starts], weights=f.weights, minlength=len(f.ids))
+    counts = np.bincount(f.first_places(), weights=None if f.unit else f.weights, minlength=len(f.ids))
     return f.result("plurality", counts, ratio(float(_max(counts)), f.voting_weight), whole=f.integral)
 
 
@@ -282,123 +315,188 @@ def _margins(f: Frame) -> np.ndarray:
     """M[a, b] = X[a, b] - X[b, a] with X[a, b] = s[a] + B[a, b]: s[a] the weight of the voters
     ranking a, B[a, b] of those ranking both, a above b (ranked beats unranked)."""
     c = len(f.ids)
-    k = int(f.lengths[0])
-    if (f.lengths == k).all():  # equal lengths: every ballot's pairs of places in one array
-        upper, lower, pair_voter = _pairs(len(f.lengths), k)
+    if f.k:  # equal lengths: every ballot's pairs of places in one array
+        upper, lower, pair_voter = _pairs(len(f.lengths), f.k)
         flat = f.label[upper] * c + f.label[lower]
-        pair_weights = f.weights[pair_voter]
+        pair_weights = None if f.unit else f.weights[pair_voter]
     else:
         flat, pair_weights = [], []
-        for wi, labels in zip(f.weights.tolist(), f.labels):
+        for wi, labels in zip(f.weight_list, f.labels):
             for j, a in enumerate(labels):
                 for b in labels[j + 1:]:
                     flat.append(a * c + b)
                     pair_weights.append(wi)
     x = np.bincount(flat, weights=pair_weights, minlength=c * c).reshape(c, c) if len(flat) else np.zeros((c, c))
-    x += np.bincount(f.label, weights=f.slot_weight, minlength=c)[:, None]
+    x = x + f.support[:, None]
     m = x - x.T
     return m if f.integral else _rounded(m)
+
+
+def _copeland_net(f: Frame) -> tuple[np.ndarray, np.ndarray]:
+    """Wins less losses and margin sums of every candidate, whole weights and equal ballot lengths:
+    the margins as small integers (every count fits), the margin sum from each slot's place
+    (a voter ranking a at place p of L puts it above C - 1 - p others and below p; a voter not
+    ranking it puts it below its L ranked ones)."""
+    c = len(f.ids)
+    dtype = small_integer_type(2 * f.voting_weight)  # 0 <= X[a, b] = B[a, b] + s[a] <= 2 W
+    upper, lower, pair_voter = _pairs(len(f.lengths), f.k)
+    flat = f.label[upper] * c + f.label[lower]
+    above = np.bincount(flat, weights=None if f.unit else f.weights[pair_voter], minlength=c * c)
+    x = above.astype(dtype).reshape(c, c)
+    x += f.support.astype(dtype)[:, None]  # X[a, b]: the weight of the voters preferring a to b
+    net = _sum(np.sign(x.T - x), 0, dtype=np.int16 if c < 16384 else np.int64)  # column b: sum over a of sign(M[b, a])
+    per_slot = (c - 1 + f.k) - _layout(len(f.lengths), f.k)[5]  # C - 1 - 2 p + L
+    margin_sum = np.bincount(f.label, weights=per_slot if f.unit else f.slot_weight * per_slot, minlength=c)
+    return net, margin_sum - f.k * f.voting_weight
 
 
 def condorcet(f: Frame) -> VoteResult:
     c = len(f.ids)
     if c == 0:
         return f.empty("condorcet")
-    m = _margins(f)
-    copeland = 0.5 * (np.sign(m).sum(axis=1) + (c - 1))  # wins + ties / 2: (C - 1 + wins - losses) / 2
-    score = copeland + m.sum(axis=1) / (4.0 * c * max(f.all_weight, 1.0) + 2.0)
-    result = f.result("condorcet", score, 0.0)
-    winner = int(np.searchsorted(f.ids, result.winner))
-    confidence = _round(min(max(copeland[winner] / (c - 1) if c > 1 else 1.0, 0.0), 1.0))
-    return VoteResult("condorcet", result.winner, confidence, result.ranking, result.scores)
+    if f.integral and f.k and small_integer_type(2 * f.voting_weight) is not None:
+        net, margin_sum = _copeland_net(f)
+    else:
+        m = _margins(f)
+        net, margin_sum = np.sign(m).sum(axis=1), m.sum(axis=1)
+    copeland = 0.5 * (net + (c - 1))  # wins + ties / 2: (C - 1 + wins - losses) / 2
+    score = copeland + margin_sum / (4.0 * c * max(f.all_weight, 1.0) + 2.0)
+    ranked, key = f.ranking(score)
+    return f.outcome("condorcet", ranked, key, float(copeland[ranked[0]]) / (c - 1) if c > 1 else 1.0)
 
 
 def irv(f: Frame) -> VoteResult:
-    """Rounds of first preferences among the active candidates: candidates with none are all
-    eliminated at once, otherwise the one with the fewest (the last in tie-break order). Only the
-    ballots headed by an eliminated candidate move to their next active one."""
-    if not len(f.ids):
+    """Rounds of first preferences among the standing candidates: candidates with none are all
+    eliminated at once, otherwise the one with the fewest (the last in tie-break order). Round 1
+    is counted over all candidates at once; later rounds see only the few candidates with first
+    preferences, and move only the ballots headed by the one eliminated."""
+    c = len(f.ids)
+    if not c:
         return f.empty("irv")
-    labels, weights, priority = f.labels, f.weights.tolist(), f.priority.tolist()
-    exact = f.integral  # sums of whole weights are exact in any order: update them as ballots move
-    active = set(range(len(f.ids)))
-    head = [0] * len(labels)  # each ballot's place of its highest-ranked active candidate
-    holders: dict[int, list[int]] = {}  # candidate -> the ballots it heads, in voter order
-    for v, ballot in enumerate(labels):
-        holders.setdefault(ballot[0], []).append(v)
-    counts = {c: sum(weights[v] for v in vs) for c, vs in holders.items()}
-    continuing = sum(weights)
-    score = [1.0] * len(f.ids)  # what a candidate eliminated in round 1 scores
-    confidence = 0.0
-    round_no = 0
-    while active:
+    continuing = sum(f.weight_list)
+    first = np.bincount(f.first_places(), weights=None if f.unit else f.weights, minlength=c)
+    key = first if f.integral else _rounded(first)
+    top = float(_max(key))
+    if top > _round(continuing / 2):  # a majority in round 1: every candidate is still standing
+        leader = min(np.flatnonzero(key == top).tolist(), key=f.tie_key)
+        return f.result("irv", 2.0 + first / (continuing + 1.0), ratio(float(first[leader]), continuing))
+    # Round 1 without a majority: the candidates heading no ballot go out together (or, when every
+    # candidate heads one, the one with the fewest). They keep the score 1.
+    standing = sorted(key.nonzero()[0].tolist(), key=f.tie_key)  # best in tie-break order first
+    if len(standing) == c:
+        fewest = float(_min(key))
+        standing.remove(next(x for x in reversed(standing) if key[x] == fewest))
+    return _irv_rounds(f, standing)
+
+
+def _irv_rounds(f: Frame, standing: list[int]) -> VoteResult:
+    """IRV from round 2 on, `standing` in tie-break order. Each ballot is cut down to its standing
+    candidates and points at the highest-ranked one still standing (`head`). Whole weights update
+    the counts as ballots move; other weights sum them again in voter order, as a count from
+    scratch adds them."""
+    exact, weights = f.integral, f.weight_list
+    is_standing = np.zeros(len(f.ids), dtype=bool)
+    is_standing[standing] = True
+    slots = is_standing[f.label].nonzero()[0]  # the slots holding a standing candidate, in ballot order
+    ballots: list[list[int]] = [[] for _ in weights]
+    for v, x in zip(f.voter[slots].tolist(), f.label[slots].tolist()):
+        ballots[v].append(x)
+    holders: dict[int, list[int]] = {x: [] for x in standing}  # the ballots each candidate heads, in voter order
+    counts = dict.fromkeys(standing, 0.0)
+    continuing = 0.0
+    for v, ballot in enumerate(ballots):
+        if ballot:
+            holders[ballot[0]].append(v)
+            counts[ballot[0]] += weights[v]
+            continuing += weights[v]
+    head = [0] * len(ballots)  # each ballot's place of its highest-ranked standing candidate
+    score = np.empty(len(f.ids))
+    score.fill(1.0)
+    round_no, confidence = 1, 0.0
+    while standing:
         round_no += 1
-        key = counts if exact else {c: _round(v) for c, v in counts.items()}
-        top = max(key.values(), default=0.0)
-        if top > 0 and top > _round(continuing / 2):  # the leader holds a majority
-            leader = min((c for c, x in key.items() if x == top), key=priority.__getitem__)
-            for c in active:
-                score[c] = round_no + 1.0 + counts.get(c, 0.0) / (continuing + 1.0)
+        key = counts if exact else {x: _round(v) for x, v in counts.items()}
+        top = max(key.values())
+        if top > 0 and top > (continuing / 2 if exact else _round(continuing / 2)):  # a majority
+            leader = next(x for x in standing if key[x] == top)
+            for x in standing:
+                score[x] = _round(round_no + 1.0 + counts[x] / (continuing + 1.0))
             confidence = ratio(counts[leader], continuing)
             break
-        # candidates heading no ballot (whole weights: those without a count) go out at once
-        removed = active.difference(counts if exact else [c for c, x in key.items() if x > 0])
-        if not removed:
-            fewest = min(key.values())
-            removed = {max((c for c, x in key.items() if x == fewest), key=priority.__getitem__)}
-        if round_no > 1:
-            for c in removed:
-                score[c] = float(round_no)
-        active -= removed
-        gained, exhausted = set(), False
-        for e in removed.intersection(holders):  # candidates that head no ballot move none
+        # out: every candidate without a first preference, or else the one with the fewest (the
+        # last in tie-break order)
+        fewest = min(key.values())
+        out = [x for x in standing if key[x] <= 0] if fewest <= 0 else [next(x for x in reversed(standing) if key[x] == fewest)]
+        for e in out:
+            score[e] = round_no
+            standing.remove(e)
             del counts[e]
+        gained, exhausted = set(), False
+        for e in out:
             for v in holders.pop(e):
-                ballot, j = labels[v], head[v] + 1
-                while j < len(ballot) and ballot[j] not in active:
+                ballot, j = ballots[v], head[v] + 1
+                while j < len(ballot) and ballot[j] not in counts:
                     j += 1
                 head[v] = j
                 if j < len(ballot):
-                    holders.setdefault(ballot[j], []).append(v)
+                    holders[ballot[j]].append(v)
                     if exact:
-                        counts[ballot[j]] = counts.get(ballot[j], 0.0) + weights[v]
-                    gained.add(ballot[j])
+                        counts[ballot[j]] += weights[v]
+                    else:
+                        gained.add(ballot[j])
+                elif exact:
+                    continuing -= weights[v]
                 else:
-                    if exact:
-                        continuing -= weights[v]
                     exhausted = True
-        if not exact:  # sums in voter order, as a count from scratch would add them
-            for c in gained:
-                holders[c].sort()
-                counts[c] = sum(weights[v] for v in holders[c])
+        if not exact:
+            for x in gained:
+                holders[x].sort()
+                counts[x] = sum(weights[v] for v in holders[x])
             if exhausted:
-                continuing = sum(weights[v] for v, ballot in enumerate(labels) if head[v] < len(ballot))
-    return f.result("irv", np.array(score), confidence)
+                continuing = sum(weights[v] for v, ballot in enumerate(ballots) if head[v] < len(ballot))
+    return f.result("irv", score, confidence, whole=True)
 
 
 def contingent(f: Frame) -> VoteResult:
-    if not len(f.ids):
+    """First preferences over all candidates at once; without a majority, each ballot counts for
+    whichever of the two finalists it ranks first (read off the slots holding either)."""
+    c = len(f.ids)
+    if not c:
         return f.empty("contingent")
-    counts, continuing = f.first_preferences(None)
-    key = f.rounded(counts)
-    positive = [c for c, v in key.items() if v > 0]
-    leader = f.best(key, positive or f.order[:1].tolist())
-    score = np.zeros(len(f.ids))
-    for c, v in counts.items():
-        score[c] = v / (continuing + 1.0)
-    if key.get(leader, 0.0) > _round(continuing / 2):
-        confidence = ratio(counts[leader], continuing)
-    else:
-        finalists = {leader}
-        rest = [c for c in positive if c != leader] or [c for c in f.order[:2].tolist() if c != leader]
-        if rest:
-            finalists.add(f.best(key, rest))
-        final, final_continuing = f.first_preferences(finalists)
-        for c in finalists:
-            score[c] = 1.0 + final.get(c, 0.0) / (final_continuing + 1.0)
-        winner = f.best(f.rounded(final), finalists)
-        confidence = ratio(final.get(winner, 0.0), final_continuing)
-    return f.result("contingent", score, confidence)
+    continuing = sum(f.weight_list)
+    first = np.bincount(f.first_places(), weights=None if f.unit else f.weights, minlength=c)
+    key = first if f.integral else _rounded(first)
+    score = first / (continuing + 1.0)
+    top = float(_max(key))
+    leader = f.first_in_order((key == top).nonzero()[0])
+    if top > 0 and top > _round(continuing / 2):
+        return f.result("contingent", score, ratio(float(first[leader]), continuing))
+    finalists = [leader]
+    if c > 1:  # the runner-up: the most first preferences after the leader, then the tie-break
+        others = key.astype(np.float64)
+        others[leader] = -1.0
+        finalists.append(f.first_in_order((others == _max(others)).nonzero()[0]))
+    held = f.label == leader
+    if c > 1:
+        held |= f.label == finalists[1]
+    slots = held.nonzero()[0]  # ascending: by voter, then by place, so each voter's first is its choice
+    final = dict.fromkeys(finalists, 0.0)
+    final_continuing, counted = 0.0, set()
+    weights = f.weight_list
+    for v, x in zip(f.voter[slots].tolist(), f.label[slots].tolist()):
+        if v not in counted:
+            counted.add(v)
+            final[x] += weights[v]
+            final_continuing += weights[v]
+    for x in finalists:
+        score[x] = 1.0 + final[x] / (final_continuing + 1.0)
+    key = f.rounded(final)
+    winner = leader
+    if len(finalists) == 2:
+        runner_up = finalists[1]
+        if key[runner_up] > key[leader] or (key[runner_up] == key[leader] and f.earlier(runner_up, leader)):
+            winner = runner_up
+    return f.result("contingent", score, ratio(final[winner], final_continuing))
 
 
 RULE_FUNCTIONS = {"plurality": plurality, "borda": borda, "condorcet": condorcet, "contingent": contingent, "irv": irv}

@@ -64,17 +64,19 @@ def _pair_list(p: Profile) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarr
     return frame, p.slot_label[:, :, upper][both], p.slot_label[:, :, lower][both], weight
 
 
-def _lead_block(p: Profile, pairs, start: int, stop: int, width: int) -> tuple[np.ndarray, np.ndarray]:
+def _lead_block(p: Profile, pairs, start: int, stop: int, width: int,
+                dtype: type = np.float64) -> tuple[np.ndarray, np.ndarray]:
     """X[a, b] = s[a] + B[a, b] - B[b, a] for frames start..stop-1 and the first c = `width`
     candidate labels (a frame's candidates are labels 0..count-1), with s (0 for non-candidates):
-    the margin is M[a, b] = X[a, b] - s[b].
+    the margin is M[a, b] = X[a, b] - s[b]. Both as `dtype` (an integer type only for whole
+    weights, wide enough for 0 <= X <= 2 W).
 
     B - B^T comes from one bincount over the block's pairs in both orders (+w for a above b, -w for
     b below a), so no transposed copy is made."""
     c, n = width, stop - start
     s = np.where(p.valid[start:stop, :c], _ranking_weight_of(p, start, stop)[:, :c], 0.0)
     if pairs is None:
-        x = np.zeros((n, c, c))
+        x = np.zeros((n, c, c), dtype)
     else:
         frame, high, low, weight = pairs
         first, last = np.searchsorted(frame, [start, stop])
@@ -82,7 +84,8 @@ def _lead_block(p: Profile, pairs, start: int, stop: int, width: int) -> tuple[n
         high, low, weight = high[first:last], low[first:last], weight[first:last]
         keys = np.concatenate([base + high * c + low, base + low * c + high])
         x = np.bincount(keys, weights=np.concatenate([weight, -weight]), minlength=n * c * c)
-        x = x.astype(np.float64, copy=False).reshape(n, c, c)  # (an empty bincount is int64)
+        x = x.astype(dtype, copy=False).reshape(n, c, c)  # (an empty bincount is int64)
+    s = s.astype(dtype, copy=False)
     x += s[:, :, None]
     return x, s
 
@@ -102,31 +105,47 @@ def margins(p: Profile) -> np.ndarray:
     return _margin_block(p, _pair_list(p), 0, p.frames, p.candidates)
 
 
-def margin_totals(p: Profile, chunk: int = 32) -> tuple[np.ndarray, np.ndarray]:
+def small_integer_type(bound: float) -> type | None:
+    """The narrowest integer type holding every value in [-bound, bound]; None beyond int16."""
+    return np.int8 if bound <= 127 else np.int16 if bound <= 32767 else None
+
+
+def margin_sums(p: Profile) -> np.ndarray:
+    """(F, C) sum over b of M[a, b], from each ballot's places: a voter ranking a at place p of L
+    puts it above C - 1 - p candidates and below p; a voter not ranking it puts it below its L
+    ranked ones. So the sum is sum_{v ranks a} w_v (C - 1 - 2 p + L_v) - sum_v w_v L_v.
+    Non-candidates get 0. (Exact for whole weights; others sum the rounded margins instead.)"""
+    counts = p.valid.sum(axis=1)
+    per_slot = (counts[:, None, None] - 1) - 2 * p.positions + p.lengths[..., None]
+    ranked = p.weighted_slot_sum(per_slot.astype(np.float64))
+    return np.where(p.valid, ranked - (p.weights * p.lengths).sum(axis=1, keepdims=True), 0.0)
+
+
+def margin_totals(p: Profile, chunk: int = 16) -> tuple[np.ndarray, np.ndarray]:
     """(F, C) wins less losses and (F, C) margin sums of each candidate against the others, from
     the margins of `chunk` frames at a time (each block stays in cache; only the sums are kept).
     Non-candidates get 0.
 
-    With integer weights every value is an exact integer, so the signs of M = X - s[b] are read
-    by comparing X with s[b] and the non-candidate columns (where X = s[a] > 0) are taken back out
-    by count, sparing two passes over each block; other weights go through the rounded margins."""
+    With whole weights every value is an exact integer: the margins are held as small integers
+    (int8 while 2 W <= 127), their signs summed by a float32 matrix-vector product, the margin
+    sums read off the ballots' places (`margin_sums`); the non-candidate columns (where
+    M[a, b] = s[a] > 0) are taken back out by count. Other weights go through the rounded margins."""
     net = np.zeros(p.valid.shape)
-    total = np.zeros(p.valid.shape)
     pairs = _pair_list(p)
     counts = p.valid.sum(axis=1)
+    dtype = small_integer_type(2 * float(p.voting_weight.max(initial=0.0))) if p.integral_weights else None
+    total = margin_sums(p) if dtype is not None else np.zeros(p.valid.shape)
     for start in range(0, p.frames, chunk):
         stop = min(start + chunk, p.frames)
         width = max(int(counts[start:stop].max()), 1)  # the block's widest frame, not the batch's
-        if p.integral_weights:
-            x, s = _lead_block(p, pairs, start, stop, width)
+        valid = p.valid[start:stop, :width]
+        if dtype is not None:
+            x, s = _lead_block(p, pairs, start, stop, width, dtype)
+            x -= s[:, None, :]  # the margins M[a, b]
+            signs = np.sign(x, out=x).astype(np.float32)
             outside = (width - counts[start:stop])[:, None]  # non-candidate columns of each frame
-            column = s[:, None, :]
-            wins = np.count_nonzero(x > column, axis=2) - outside
-            block_net = wins - np.count_nonzero(x < column, axis=2)
-            block_total = x.sum(axis=2) - outside * s - s.sum(axis=1, keepdims=True)
-            valid = p.valid[start:stop, :width]
+            block_net = signs @ np.ones(width, np.float32) - outside
             net[start:stop, :width] = np.where(valid, block_net, 0)
-            total[start:stop, :width] = np.where(valid, block_total, 0.0)
         else:
             m = _margin_block(p, pairs, start, stop, width)
             net[start:stop, :width] = np.count_nonzero(m > 0, axis=2) - np.count_nonzero(m < 0, axis=2)
