@@ -254,6 +254,20 @@ def test_bad_input_gets_a_value_error_naming_the_problem(call, words):
     assert words in str(caught.value)
 
 
+@pytest.mark.parametrize("rule", PAPER_RULES)
+@pytest.mark.parametrize("ballots, words", [
+    ([([1, 2, 3], [3.0, 2.0, 1.0]), ([4, 5, 4], [3.0, 2.0, 1.0])], "duplicate ids"),
+    ([([1, 2, 3], [3.0, 2.0, 1.0]), ([4, -5, 6], [3.0, 2.0, 1.0])], "negative reference ids"),
+    ([([1, 2, 3], [3.0, 2.0, 1.0]), ([4, 5, 6], [3.0, float("-inf"), 1.0])], "NaN or infinite"),
+    ([([1, 2, 3], [3.0, 2.0, 1.0]), ([4.0, 5.0, 6.0], [3.0, 2.0, 1.0])], "must be integers"),
+])
+def test_full_ballots_with_a_problem_get_the_same_errors(rule, ballots, words):
+    """Frames where every ballot is full take the single-frame fast path; its checks send a bad
+    frame on to the general path, which names the problem."""
+    with pytest.raises(ValueError, match=words):
+        vote(rule, ballots)
+
+
 def test_kemeny_refuses_beyond_its_bound_with_advice():
     rng = np.random.default_rng(0)
     big_cycle = [(rng.permutation(30)[:12], np.linspace(1, 0, 12)) for _ in range(9)]

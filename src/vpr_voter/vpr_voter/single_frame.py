@@ -92,11 +92,11 @@ def _pairs(voters: int, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 @lru_cache(maxsize=64)
 def _layout(voters: int, k: int) -> tuple[np.ndarray, ...]:
-    """(lengths, starts, voter, place, Borda points k - place, 2 * place) of the slots of `voters`
-    ballots of k places each."""
+    """(lengths, starts, voter, place, Borda points k - place, 2 * place, unit weights) of the slots
+    of `voters` ballots of k places each."""
     place = np.tile(np.arange(k), voters)
     arrays = (np.full(voters, k), np.arange(voters) * k, np.repeat(np.arange(voters), k), place,
-              (k - place).astype(np.float64), 2.0 * place)
+              (k - place).astype(np.float64), 2.0 * place, np.ones(voters))
     for a in arrays:
         a.setflags(write=False)
     return arrays
@@ -125,11 +125,13 @@ def _square(ballots, w: list[float]) -> tuple[np.ndarray, np.ndarray, np.ndarray
         counts = np.bincount(flat)  # ValueError for a negative id (TypeError for uint64 ids)
     except (ValueError, TypeError):
         return None
+    layout = _layout(*ids.shape)
     if ids.shape[1] > 1:
-        ordered = np.sort(ids, axis=1)
-        if _nonzero(ordered[:, 1:] == ordered[:, :-1]):  # an id twice in a ballot
+        ranked = np.zeros((len(ids), len(counts)), dtype=bool)  # ranked[i, id]: voter i ranks id
+        ranked[layout[2], flat] = True
+        if _nonzero(ranked) < len(flat):  # an id twice in a ballot
             return None
-    return ids, scores, counts, _layout(*ids.shape)
+    return ids, scores, counts, layout
 
 
 def _normalised(scores: np.ndarray) -> np.ndarray:
@@ -164,15 +166,15 @@ class Frame:
         if len(ballots) == 0:
             raise ValueError("no ballots: a vote needs at least one ballot")
         w = _weights(weights, len(ballots))
-        self.all_weight = sum(w)
-        self.unit = min(w) == max(w) == 1.0
+        self.all_weight = float(len(w)) if weights is None else sum(w)
+        self.unit = weights is None or min(w) == max(w) == 1.0
         self.integral = self.unit or all(x == int(x) for x in w)
         self._lists = self._tie_key = self.tie = None
         square = _square(ballots, w)
         if square is not None:  # the fast path: no ragged or zero-weight ballots, input valid
             ids, scores, counts, layout = square
             flat = ids.ravel()
-            self.weight_list, self.weights = w, np.array(w)
+            self.weight_list, self.weights = w, layout[6] if self.unit else np.array(w)
             self.k = ids.shape[1]
             self.lengths, self.starts, self.voter, self.place, self.points = layout[:5]
             candidates = counts.nonzero()[0]
@@ -376,15 +378,20 @@ def irv(f: Frame) -> VoteResult:
     continuing = sum(f.weight_list)
     first = np.bincount(f.first_places(), weights=None if f.unit else f.weights, minlength=c)
     key = first if f.integral else _rounded(first)
-    top = float(_max(key))
+    heads = key.nonzero()[0]
+    counts = key[heads].tolist()
+    top = max(counts, default=0.0)
     if top > _round(continuing / 2):  # a majority in round 1: every candidate is still standing
-        leader = min(np.flatnonzero(key == top).tolist(), key=f.tie_key)
+        leader = min((x for x, n in zip(heads.tolist(), counts) if n == top), key=f.tie_key)
         return f.result("irv", 2.0 + first / (continuing + 1.0), ratio(float(first[leader]), continuing))
     # Round 1 without a majority: the candidates heading no ballot go out together (or, when every
-    # candidate heads one, the one with the fewest). They keep the score 1.
-    standing = sorted(key.nonzero()[0].tolist(), key=f.tie_key)  # best in tie-break order first
+    # candidate heads one, the one with the fewest, the last in tie-break order). They keep score 1.
+    if f.tie is None:
+        standing = heads.tolist()
+    else:
+        standing = [x for _, x in sorted(zip(f.tie[heads].tolist(), heads.tolist()))]  # in tie-break order
     if len(standing) == c:
-        fewest = float(_min(key))
+        fewest = min(counts)
         standing.remove(next(x for x in reversed(standing) if key[x] == fewest))
     return _irv_rounds(f, standing)
 
@@ -393,45 +400,48 @@ def _irv_rounds(f: Frame, standing: list[int]) -> VoteResult:
     """IRV from round 2 on, `standing` in tie-break order. Each ballot is cut down to its standing
     candidates and points at the highest-ranked one still standing (`head`). Whole weights update
     the counts as ballots move; other weights sum them again in voter order, as a count from
-    scratch adds them."""
+    scratch adds them, and compare them rounded."""
     exact, weights = f.integral, f.weight_list
     is_standing = np.zeros(len(f.ids), dtype=bool)
     is_standing[standing] = True
     slots = is_standing[f.label].nonzero()[0]  # the slots holding a standing candidate, in ballot order
     ballots: list[list[int]] = [[] for _ in weights]
-    for v, x in zip(f.voter[slots].tolist(), f.label[slots].tolist()):
-        ballots[v].append(x)
     holders: dict[int, list[int]] = {x: [] for x in standing}  # the ballots each candidate heads, in voter order
     counts = dict.fromkeys(standing, 0.0)
     continuing = 0.0
-    for v, ballot in enumerate(ballots):
-        if ballot:
-            holders[ballot[0]].append(v)
-            counts[ballot[0]] += weights[v]
+    for v, x in zip(f.voter[slots].tolist(), f.label[slots].tolist()):
+        ballot = ballots[v]
+        if not ballot:
+            holders[x].append(v)
+            counts[x] += weights[v]
             continuing += weights[v]
+        ballot.append(x)
     head = [0] * len(ballots)  # each ballot's place of its highest-ranked standing candidate
     score = np.empty(len(f.ids))
     score.fill(1.0)
     round_no, confidence = 1, 0.0
     while standing:
         round_no += 1
-        key = counts if exact else {x: _round(v) for x, v in counts.items()}
-        top = max(key.values())
+        key = counts if exact else {x: _round(n) for x, n in counts.items()}
+        top, fewest = max(key.values()), min(key.values())
         if top > 0 and top > (continuing / 2 if exact else _round(continuing / 2)):  # a majority
-            leader = next(x for x in standing if key[x] == top)
             for x in standing:
                 score[x] = _round(round_no + 1.0 + counts[x] / (continuing + 1.0))
+            leader = next(x for x in standing if key[x] == top)
             confidence = ratio(counts[leader], continuing)
             break
-        # out: every candidate without a first preference, or else the one with the fewest (the
-        # last in tie-break order)
-        fewest = min(key.values())
-        out = [x for x in standing if key[x] <= 0] if fewest <= 0 else [next(x for x in reversed(standing) if key[x] == fewest)]
+        if fewest > 0:  # the one with the fewest first preferences, the last in tie-break order
+            for loser in reversed(standing):
+                if key[loser] == fewest:
+                    break
+            out = (loser,)
+        else:  # every candidate without a first preference at once
+            out = [x for x in standing if key[x] <= 0]
         for e in out:
             score[e] = round_no
             standing.remove(e)
             del counts[e]
-        gained, exhausted = set(), False
+        moved = False
         for e in out:
             for v in holders.pop(e):
                 ballot, j = ballots[v], head[v] + 1
@@ -440,42 +450,35 @@ def _irv_rounds(f: Frame, standing: list[int]) -> VoteResult:
                 head[v] = j
                 if j < len(ballot):
                     holders[ballot[j]].append(v)
-                    if exact:
-                        counts[ballot[j]] += weights[v]
-                    else:
-                        gained.add(ballot[j])
-                elif exact:
-                    continuing -= weights[v]
+                    counts[ballot[j]] += weights[v]
                 else:
-                    exhausted = True
-        if not exact:
-            for x in gained:
-                holders[x].sort()
-                counts[x] = sum(weights[v] for v in holders[x])
-            if exhausted:
-                continuing = sum(weights[v] for v, ballot in enumerate(ballots) if head[v] < len(ballot))
+                    continuing -= weights[v]
+                moved = True
+        if moved and not exact:  # recount the moved ballots' weights in voter order
+            for x, vs in holders.items():
+                vs.sort()
+                counts[x] = sum(weights[v] for v in vs)
+            continuing = sum(weights[v] for v, ballot in enumerate(ballots) if head[v] < len(ballot))
     return f.result("irv", score, confidence, whole=True)
 
 
 def contingent(f: Frame) -> VoteResult:
     """First preferences over all candidates at once; without a majority, each ballot counts for
-    whichever of the two finalists it ranks first (read off the slots holding either)."""
+    whichever of the two finalists it ranks first (read off the slots holding either). With whole
+    weights the first preferences' ranking is the result's: the finalists lead it (in the order
+    of the runoff), then the others by first preferences, so one sort serves both."""
     c = len(f.ids)
     if not c:
         return f.empty("contingent")
     continuing = sum(f.weight_list)
     first = np.bincount(f.first_places(), weights=None if f.unit else f.weights, minlength=c)
-    key = first if f.integral else _rounded(first)
     score = first / (continuing + 1.0)
-    top = float(_max(key))
-    leader = f.first_in_order((key == top).nonzero()[0])
-    if top > 0 and top > _round(continuing / 2):
-        return f.result("contingent", score, ratio(float(first[leader]), continuing))
-    finalists = [leader]
-    if c > 1:  # the runner-up: the most first preferences after the leader, then the tie-break
-        others = key.astype(np.float64)
-        others[leader] = -1.0
-        finalists.append(f.first_in_order((others == _max(others)).nonzero()[0]))
+    order, key = f.ranking(first, whole=f.integral)  # most first preferences, then the tie-break order
+    leader = int(order[0])
+    if key[leader] > 0 and key[leader] > _round(continuing / 2):
+        return f.result("contingent", score, ratio(float(first[leader]), continuing)) if not f.integral \
+            else f.outcome("contingent", order, _rounded(score), ratio(float(first[leader]), continuing))
+    finalists = [leader, int(order[1])] if c > 1 else [leader]
     held = f.label == leader
     if c > 1:
         held |= f.label == finalists[1]
@@ -490,13 +493,18 @@ def contingent(f: Frame) -> VoteResult:
             final_continuing += weights[v]
     for x in finalists:
         score[x] = 1.0 + final[x] / (final_continuing + 1.0)
-    key = f.rounded(final)
+    won = f.rounded(final)
     winner = leader
-    if len(finalists) == 2:
+    if c > 1:
         runner_up = finalists[1]
-        if key[runner_up] > key[leader] or (key[runner_up] == key[leader] and f.earlier(runner_up, leader)):
+        if won[runner_up] > won[leader] or (won[runner_up] == won[leader] and f.earlier(runner_up, leader)):
             winner = runner_up
-    return f.result("contingent", score, ratio(final[winner], final_continuing))
+    confidence = ratio(final[winner], final_continuing)
+    if not f.integral:
+        return f.result("contingent", score, confidence)
+    if winner != leader:  # whole weights: the runoff's order of the finalists, then the first round's
+        order[0], order[1] = runner_up, leader
+    return f.outcome("contingent", order, _rounded(score), confidence)
 
 
 RULE_FUNCTIONS = {"plurality": plurality, "borda": borda, "condorcet": condorcet, "contingent": contingent, "irv": irv}
