@@ -390,20 +390,20 @@ def irv(f: Frame) -> VoteResult:
         standing = heads.tolist()
     else:
         standing = [x for _, x in sorted(zip(f.tie[heads].tolist(), heads.tolist()))]  # in tie-break order
+    is_standing = key > 0
     if len(standing) == c:
         fewest = min(counts)
-        standing.remove(next(x for x in reversed(standing) if key[x] == fewest))
-    return _irv_rounds(f, standing)
+        out = next(x for x in reversed(standing) if key[x] == fewest)
+        standing.remove(out)
+        is_standing[out] = False
+    return _irv_rounds(f, standing, is_standing)
 
 
-def _irv_rounds(f: Frame, standing: list[int]) -> VoteResult:
-    """IRV from round 2 on, `standing` in tie-break order. Each ballot is cut down to its standing
-    candidates and points at the highest-ranked one still standing (`head`). Whole weights update
-    the counts as ballots move; other weights sum them again in voter order, as a count from
-    scratch adds them, and compare them rounded."""
+def _irv_rounds(f: Frame, standing: list[int], is_standing: np.ndarray) -> VoteResult:
+    """IRV from round 2 on, `standing` in tie-break order (`is_standing` per label): each ballot
+    cut down to its standing candidates and pointing at the highest-ranked one still standing
+    (`head`), the ballots each candidate heads, its count and the weight still continuing."""
     exact, weights = f.integral, f.weight_list
-    is_standing = np.zeros(len(f.ids), dtype=bool)
-    is_standing[standing] = True
     slots = is_standing[f.label].nonzero()[0]  # the slots holding a standing candidate, in ballot order
     ballots: list[list[int]] = [[] for _ in weights]
     holders: dict[int, list[int]] = {x: [] for x in standing}  # the ballots each candidate heads, in voter order
@@ -419,47 +419,80 @@ def _irv_rounds(f: Frame, standing: list[int]) -> VoteResult:
     head = [0] * len(ballots)  # each ballot's place of its highest-ranked standing candidate
     score = np.empty(len(f.ids))
     score.fill(1.0)
-    round_no, confidence = 1, 0.0
+    rounds = _whole_weight_rounds if exact else _real_weight_rounds
+    confidence = rounds(standing, counts, holders, ballots, head, weights, continuing, score)
+    return f.result("irv", score, confidence, whole=True)
+
+
+def _next_standing(ballot: list[int], j: int, standing) -> int:
+    """The first place from j on that holds a standing candidate (len(ballot) when none does)."""
+    while j < len(ballot) and ballot[j] not in standing:
+        j += 1
+    return j
+
+
+def _whole_weight_rounds(standing, counts, holders, ballots, head, weights, continuing, score) -> float:
+    """IRV's rounds from round 2 on with whole weights, whose sums are exact: each count moves
+    with the ballots. Sets the scores; returns the confidence."""
+    round_no = 1
     while standing:
         round_no += 1
-        key = counts if exact else {x: _round(n) for x, n in counts.items()}
+        top = max(counts.values())
+        if top > continuing / 2:  # a majority
+            for x in standing:
+                score[x] = _round(round_no + 1.0 + counts[x] / (continuing + 1.0))
+            return ratio(top, continuing)
+        fewest = min(counts.values())
+        for loser in reversed(standing):  # the fewest first preferences; equal: the last in tie-break order
+            if counts[loser] == fewest:
+                break
+        score[loser] = round_no
+        standing.remove(loser)
+        del counts[loser]
+        for v in holders.pop(loser):
+            ballot = ballots[v]
+            head[v] = j = _next_standing(ballot, head[v] + 1, counts)
+            if j < len(ballot):
+                holders[ballot[j]].append(v)
+                counts[ballot[j]] += weights[v]
+            else:
+                continuing -= weights[v]
+    return 0.0
+
+
+def _real_weight_rounds(standing, counts, holders, ballots, head, weights, continuing, score) -> float:
+    """IRV's rounds from round 2 on with other weights: counts summed again in voter order each
+    round (as a count from scratch adds them) and compared rounded; every candidate whose count
+    rounds to 0 goes out at once. Sets the scores; returns the confidence."""
+    round_no = 1
+    while standing:
+        round_no += 1
+        key = {x: _round(n) for x, n in counts.items()}
         top, fewest = max(key.values()), min(key.values())
-        if top > 0 and top > (continuing / 2 if exact else _round(continuing / 2)):  # a majority
+        if top > 0 and top > _round(continuing / 2):  # a majority
             for x in standing:
                 score[x] = _round(round_no + 1.0 + counts[x] / (continuing + 1.0))
             leader = next(x for x in standing if key[x] == top)
-            confidence = ratio(counts[leader], continuing)
-            break
+            return ratio(counts[leader], continuing)
         if fewest > 0:  # the one with the fewest first preferences, the last in tie-break order
-            for loser in reversed(standing):
-                if key[loser] == fewest:
-                    break
-            out = (loser,)
-        else:  # every candidate without a first preference at once
+            out = [next(x for x in reversed(standing) if key[x] == fewest)]
+        else:
             out = [x for x in standing if key[x] <= 0]
         for e in out:
             score[e] = round_no
             standing.remove(e)
             del counts[e]
-        moved = False
         for e in out:
             for v in holders.pop(e):
-                ballot, j = ballots[v], head[v] + 1
-                while j < len(ballot) and ballot[j] not in counts:
-                    j += 1
-                head[v] = j
+                ballot = ballots[v]
+                head[v] = j = _next_standing(ballot, head[v] + 1, counts)
                 if j < len(ballot):
                     holders[ballot[j]].append(v)
-                    counts[ballot[j]] += weights[v]
-                else:
-                    continuing -= weights[v]
-                moved = True
-        if moved and not exact:  # recount the moved ballots' weights in voter order
-            for x, vs in holders.items():
-                vs.sort()
-                counts[x] = sum(weights[v] for v in vs)
-            continuing = sum(weights[v] for v, ballot in enumerate(ballots) if head[v] < len(ballot))
-    return f.result("irv", score, confidence, whole=True)
+        for x, vs in holders.items():
+            vs.sort()
+            counts[x] = sum(weights[v] for v in vs)
+        continuing = sum(weights[v] for v, ballot in enumerate(ballots) if head[v] < len(ballot))
+    return 0.0
 
 
 def contingent(f: Frame) -> VoteResult:
