@@ -172,11 +172,15 @@ FULL_BALLOT_WEIGHTS = {
 @pytest.mark.parametrize("rule", PAPER_RULES)
 def test_single_frame_fast_path_equals_batch_across_weights_and_shapes(rule, weights):
     """The paper's rules on full ballots (the single-frame API's fast path) at the benchmark's
-    shape (8 voters, K = 10 of 111 ids) and at small pools (many ties), scores best first or not."""
+    shape (8 voters, K = 10 of 111 ids), at small pools (many ties) and with ids in the millions,
+    scores best first or not."""
     rng = np.random.default_rng(len(rule) + (0 if weights is None else int(sum(weights))))
     for k, pool, descending, tie_break in [(10, 111, True, "total,id"), (5, 12, False, "total,id"),
-                                           (3, 6, True, "id"), (1, 4, False, "total,id"), (2, 3, True, "total,id")]:
+                                           (3, 6, True, "id"), (1, 4, False, "total,id"), (2, 3, True, "total,id"),
+                                           (4, 30, True, "total,id")]:
         ids = np.stack([np.stack([rng.permutation(pool)[:k] for _ in range(8)]) for _ in range(25)])
+        if pool == 30:
+            ids = ids * 100_003 + 7  # a large map's ids: beyond a lookup table's range
         scores = rng.normal(size=ids.shape)
         if descending:
             scores = np.sort(scores, axis=2)[:, :, ::-1]
@@ -258,6 +262,8 @@ def test_bad_input_gets_a_value_error_naming_the_problem(call, words):
 @pytest.mark.parametrize("ballots, words", [
     ([([1, 2, 3], [3.0, 2.0, 1.0]), ([4, 5, 4], [3.0, 2.0, 1.0])], "duplicate ids"),
     ([([1, 2, 3], [3.0, 2.0, 1.0]), ([4, -5, 6], [3.0, 2.0, 1.0])], "negative reference ids"),
+    ([([1, 2, 10**9], [3.0, 2.0, 1.0]), ([4, -5, 6], [3.0, 2.0, 1.0])], "negative reference ids"),
+    ([([1, 2, 10**9], [3.0, 2.0, 1.0]), ([4, 10**9, 4], [3.0, 2.0, 1.0])], "duplicate ids"),
     ([([1, 2, 3], [3.0, 2.0, 1.0]), ([4, 5, 6], [3.0, float("-inf"), 1.0])], "NaN or infinite"),
     ([([1, 2, 3], [3.0, 2.0, 1.0]), ([4.0, 5.0, 6.0], [3.0, 2.0, 1.0])], "must be integers"),
 ])

@@ -103,11 +103,10 @@ def _layout(voters: int, k: int) -> tuple[np.ndarray, ...]:
 
 
 def _square(ballots, w: list[float]) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple] | None:
-    """The common frame as (N, K) ids, (N, K) scores, how many ballots rank each id 0..max, and
-    the slots' `_layout`:
-    every voter weighted > 0 ranks the same number K >= 1 of distinct non-negative integer ids
-    (spanning a range that a lookup table can hold) with finite scores. None otherwise (the
-    general path then takes the frame, and names any problem)."""
+    """The common frame, where every voter weighted > 0 ranks the same number K >= 1 of distinct
+    non-negative integer ids with finite scores, as (N, K) scores, the candidates (ascending ids),
+    each slot's candidate label and the slots' `_layout`. None otherwise (the general path then
+    takes the frame, and names any problem)."""
     if min(w) <= 0:
         return None
     try:
@@ -119,19 +118,28 @@ def _square(ballots, w: list[float]) -> tuple[np.ndarray, np.ndarray, np.ndarray
         return None
     flat = ids.ravel()
     # a finite sum means finite scores (NaN and inf propagate; an overflow only sends the frame on)
-    if not math.isfinite(_sum(scores, None)) or _max(flat) > 64 * len(flat) + 4096:
+    if not math.isfinite(_sum(scores, None)):
         return None
-    try:
-        counts = np.bincount(flat)  # ValueError for a negative id (TypeError for uint64 ids)
-    except (ValueError, TypeError):
+    if _max(flat) <= 64 * len(flat) + 4096:  # ids in a range that a lookup table holds
+        try:
+            counts = np.bincount(flat)  # ValueError for a negative id (TypeError for uint64 ids)
+        except (ValueError, TypeError):
+            return None
+        candidates = counts.nonzero()[0]
+        lookup = np.empty(len(counts), dtype=np.intp)
+        lookup[candidates] = np.arange(len(candidates))
+        label = lookup[flat]
+    elif _min(flat) < 0:
         return None
+    else:  # a large map's ids
+        candidates, label = np.unique(flat, return_inverse=True)
     layout = _layout(*ids.shape)
     if ids.shape[1] > 1:
-        ranked = np.zeros((len(ids), len(counts)), dtype=bool)  # ranked[i, id]: voter i ranks id
-        ranked[layout[2], flat] = True
+        ranked = np.zeros((len(ids), len(candidates)), dtype=bool)  # ranked[i, c]: voter i ranks c
+        ranked[layout[2], label] = True
         if _nonzero(ranked) < len(flat):  # an id twice in a ballot
             return None
-    return ids, scores, counts, layout
+    return scores, candidates.astype(np.int64, copy=False), label, layout
 
 
 def _normalised(scores: np.ndarray) -> np.ndarray:
@@ -172,15 +180,10 @@ class Frame:
         self._lists = self._tie_key = self.tie = None
         square = _square(ballots, w)
         if square is not None:  # the fast path: no ragged or zero-weight ballots, input valid
-            ids, scores, counts, layout = square
-            flat = ids.ravel()
+            scores, self.ids, self.label, layout = square
             self.weight_list, self.weights = w, layout[6] if self.unit else np.array(w)
-            self.k = ids.shape[1]
+            self.k = scores.shape[1]
             self.lengths, self.starts, self.voter, self.place, self.points = layout[:5]
-            candidates = counts.nonzero()[0]
-            lookup = np.empty(len(counts), dtype=np.intp)
-            lookup[candidates] = np.arange(len(candidates))
-            self.ids, self.label = candidates, lookup[flat]
             norm = _normalised(scores).ravel() if chain[0] == "total" else None
         else:
             voters, flat, scores, lengths = self._general(ballots, w)
