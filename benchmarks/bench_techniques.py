@@ -20,7 +20,6 @@ import cv2
 import numpy as np
 
 from vpr_technique_nodes import registry
-from vpr_technique_nodes.technique import Query
 
 CORRIDOR = Path(__file__).resolve().parent.parent.parent / "shared" / "data" / "vpr-bench" / "corridor"
 

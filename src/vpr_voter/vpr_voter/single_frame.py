@@ -281,12 +281,6 @@ class Frame:
         ranked, key = self.ranking(score, whole)
         return self.outcome(rule, ranked, key, confidence)
 
-    def first_in_order(self, among: np.ndarray) -> int:
-        """The label of `among` (ascending labels) that comes first in tie-break order."""
-        if len(among) == 1 or self.tie is None:
-            return int(among[0])
-        return int(among[self.tie[among].argmin()])  # the lowest key; equal keys: the lowest label
-
     def earlier(self, a: int, b: int) -> bool:
         """Whether label a comes before label b in tie-break order."""
         if self.tie is None:
