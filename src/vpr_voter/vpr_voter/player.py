@@ -15,9 +15,10 @@ from pathlib import Path
 from vpr_msgs_py.dataset import QUERY_COMPRESSED_TOPIC, QUERY_TOPIC
 
 # Frames the reliable writer keeps for a subscriber that has not acknowledged them. When a subscriber
-# dies (kill -9), DDS takes ~2 s to notice; with a shallow history the writer blocks on the dead
-# reader meanwhile and no subscriber gets a frame. 100 frames cover 3 s at 30 frames/s.
-PLAYER_DEPTH = 100
+# dies (kill -9), DDS takes seconds to notice; with a shallow history the writer blocks on the dead
+# reader meanwhile and no subscriber gets a frame (soak: 44-54 frames lost at depth 10, once 34 at
+# depth 100). 300 frames cover 10 s at 30 frames/s (17 MB of 160 x 120 images).
+PLAYER_DEPTH = 300
 
 
 def query_frames(bag: Path) -> list[tuple[int, str, object]]:

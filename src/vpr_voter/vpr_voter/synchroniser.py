@@ -49,7 +49,7 @@ class SyncConfig:
     min_voters: int = 1
     timeout: float = 0.5
     slop_ns: int = 0
-    max_pending: int = 100
+    max_pending: int = 1000
     max_stamp_jump_ns: int = 10 * NS_PER_S
     reference_set: str = ""  # "" = learned from the first decided frame
     reference_count: int = 0  # 0 = learned from the first ballots of the reference set that state one

@@ -38,7 +38,8 @@ VOTER_PARAMETERS: tuple[Param, ...] = (
           maximum=1000),
     Param("timeout", 0.5, "seconds a frame waits for missing ballots", minimum=0.0, maximum=60.0),
     Param("slop", 0.0, "seconds two stamps may differ and still be one frame", minimum=0.0, maximum=10.0),
-    Param("max_pending", 100, "frames waiting at most (the oldest is decided beyond it)", minimum=1,
+    Param("max_pending", 1000, "frames waiting at most (the oldest is decided beyond it); a burst after a "
+          "stalled link can hold hundreds", minimum=1,
           maximum=100_000),
     Param("max_stamp_jump", 10.0, "seconds a stamp may lie from the newest accepted one (else rejected; "
           "a whole stream that moves resets the voter)", minimum=0.001, maximum=1e9),
