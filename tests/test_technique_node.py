@@ -180,3 +180,29 @@ def test_a_burst_of_frames_to_a_fast_technique_is_answered_in_full(graph):
         assert [b.header.stamp.sec for b in ballots] == list(range(1, 11)) and all(len(b.ids) == 5 for b in ballots)
     finally:
         recorder.close()
+
+
+def test_a_burst_longer_than_ten_frames_loses_no_frame(graph):
+    """Before: the reliable image subscription kept the last 10 frames, so the burst that a publisher's
+    history delivers after a stall (soak: 44 frames at once after a kill) lost all but the newest ones
+    without a ballot or an abstention. Now every frame of the burst gets exactly one ballot."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import Image
+    from vpr_msgs.msg import Ballot
+
+    graph.technique("sad", technique="sad", reference=str(BAG), top_k=5, image_qos="reliable")
+    recorder = Recorder({"/vpr/ballots": Ballot})
+    try:
+        publisher = recorder.node.create_publisher(Image, "/vpr/query/image",
+                                                   QoSProfile(depth=300, reliability=ReliabilityPolicy.RELIABLE))
+        recorder.wait_for(lambda: publisher.get_subscription_count() > 0, 60, "the sad node to subscribe")
+        time.sleep(0.5)
+        frames = 150
+        messages = [image_msg(stamp) for stamp in range(1, frames + 1)]
+        for msg in messages:
+            publisher.publish(msg)
+        recorder.wait_for(lambda: len(recorder.get("/vpr/ballots")) >= frames, 30, f"{frames} ballots")
+        time.sleep(0.5)
+        assert sorted(b.header.stamp.sec for b in recorder.get("/vpr/ballots")) == list(range(1, frames + 1))
+    finally:
+        recorder.close()

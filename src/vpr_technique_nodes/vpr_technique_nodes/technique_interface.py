@@ -9,6 +9,10 @@ from vpr_technique_nodes import registry
 IMAGE_TOPIC = "vpr/query/image"
 COMPRESSED_IMAGE_TOPIC = "vpr/query/image/compressed"
 IMAGE_QOS = ("sensor_data", "reliable")
+# Frames a reliable image subscription keeps until the node takes them: the burst a publisher's history
+# delivers after a stall (vpr-play keeps 300, 10 s at 30 frames/s) must fit, or its older frames are lost
+# without a ballot (soak: 44 frames at once after a kill; keep last 10 lost all but the newest).
+RELIABLE_IMAGE_DEPTH = 300
 
 COMMON_PARAMETERS: tuple[Param, ...] = (
     Param("technique", "hog", "the VPR technique", choices=tuple(registry.TECHNIQUES), when="start"),
@@ -57,8 +61,8 @@ def help_epilog() -> str:
 
 
 TECHNIQUE_TOPICS: tuple[Topic, ...] = (
-    Topic(IMAGE_TOPIC, "sensor_msgs/msg/Image", "subscribes", "sensor_data (best effort), or reliable "
-          "(image_qos)", "query images (parameter image_topic); with compressed:=true "
+    Topic(IMAGE_TOPIC, "sensor_msgs/msg/Image", "subscribes", "sensor_data (best effort), or reliable, "
+          f"keep last {RELIABLE_IMAGE_DEPTH} (image_qos)", "query images (parameter image_topic); with compressed:=true "
           f"`{COMPRESSED_IMAGE_TOPIC}`, sensor_msgs/msg/CompressedImage"),
     Topic("vpr/ballots", "vpr_msgs/msg/Ballot", "publishes", "reliable, keep last 100",
           "one ballot per image, its header copied; an empty ballot (abstention) for a frame it skipped "

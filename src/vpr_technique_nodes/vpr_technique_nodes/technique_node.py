@@ -35,13 +35,13 @@ from vpr_msgs_py.stamps import stamp_to_ns
 from vpr_technique_nodes import registry
 from vpr_technique_nodes.frame_queue import FrameQueue
 from vpr_technique_nodes.technique import Query, TechniqueError
-from vpr_technique_nodes.technique_interface import (COMPRESSED_IMAGE_TOPIC, IMAGE_TOPIC, help_epilog,
-                                                     technique_parameters)
+from vpr_technique_nodes.technique_interface import (COMPRESSED_IMAGE_TOPIC, IMAGE_TOPIC, RELIABLE_IMAGE_DEPTH,
+                                                     help_epilog, technique_parameters)
 
 DIAGNOSTICS_S = 1.0
 BALLOT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 IMAGE_QOS = {"sensor_data": qos_profile_sensor_data,
-             "reliable": QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)}
+             "reliable": QoSProfile(depth=RELIABLE_IMAGE_DEPTH, reliability=ReliabilityPolicy.RELIABLE)}
 FRAME_COUNTS = ("received", "answered", "skipped", "failed")
 
 
