@@ -217,6 +217,8 @@ def test_kemeny_frames_it_refuses_are_decided_by_the_fallback_rule(graph, feeder
     assert graph.procs["voter"].poll() is None
     time.sleep(1.2)
     assert int(values(feeder.statuses(": decisions")[-1])["fallback"]) == len(refused)
+    warnings = [line for line in graph.log("voter").splitlines() if "refused a frame" in line]
+    assert len(warnings) == 1 and "repeats at most every 60 s" in warnings[0]  # logged once per minute
 
 
 def test_params_file_works_and_two_voters_on_one_match_topic_are_warned_about(graph, feeder, tmp_path):

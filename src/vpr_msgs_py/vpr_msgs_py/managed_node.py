@@ -6,7 +6,7 @@
   from the next frame on (`parameters_applied`).
 - `autostart` (when the table has it): `node_main.run_node` configures and activates at start.
 - cleanup and shutdown call `close()`, which releases what configure made.
-- `warn(kind, text)`: one warning per kind every WARN_EVERY_S seconds.
+- `warn(kind, text[, every_s])`: one warning per kind every `every_s` (WARN_EVERY_S) seconds.
 Timers run on the steady clock (`self.steady`), so they tick with use_sim_time and no /clock.
 """
 from __future__ import annotations
@@ -70,11 +70,11 @@ class ManagedNode(LifecycleNode):
             destroy(entity)
             setattr(self, name, None)
 
-    def warn(self, kind: str, text: str) -> None:
+    def warn(self, kind: str, text: str, every_s: float = WARN_EVERY_S) -> None:
         now = time.monotonic()
-        if now - self._last_warning.get(kind, -1e9) >= WARN_EVERY_S:
+        if now - self._last_warning.get(kind, -1e9) >= every_s:
             self._last_warning[kind] = now
-            self.get_logger().warning(f"{text} (this warning repeats at most every {WARN_EVERY_S:.0f} s)")
+            self.get_logger().warning(f"{text} (this warning repeats at most every {every_s:.0f} s)")
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.close()

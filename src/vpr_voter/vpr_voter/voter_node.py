@@ -38,6 +38,7 @@ from vpr_voter.voter_messages import place_match, pose_with_covariance
 
 TICK_S = 0.01
 DIAGNOSTICS_S = 1.0
+FALLBACK_WARN_EVERY_S = 60.0  # a rule that refuses frames may do so at every frame: once a minute, counted on /diagnostics
 RELIABLE = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
 
@@ -161,7 +162,7 @@ class VoterNode(ManagedNode):
                 self.pose_publisher.publish(pose_with_covariance(outcome, self.values["map_frame"]))
             if outcome.result.refused_rule:
                 self.warn("fallback", f"{outcome.result.refused_rule} refused a frame; "
-                          f"{outcome.result.rule or 'no rule'} decided it")
+                          f"{outcome.result.rule or 'no rule'} decided it", every_s=FALLBACK_WARN_EVERY_S)
             if self.record is not None:
                 self.record.write(record_line(outcome) + "\n")
                 self.record.flush()
