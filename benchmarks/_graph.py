@@ -158,7 +158,22 @@ def first_image(path: Path, player: subprocess.Popen, limit_s: float = 180.0) ->
         if images:
             return images[0]["t"]
         time.sleep(0.2)
+    if player.poll() is not None:
+        raise RuntimeError(f"the player exited with status {player.returncode} before publishing a frame (logs in "
+                           f"{path.parent}; run from the project's .venv, e.g. `.venv/bin/python benchmarks/...`)")
     raise RuntimeError(f"no frame was published within {limit_s:.0f} s (logs in {path.parent})")
+
+
+def wait_for_voter(path: Path, voter: subprocess.Popen, limit_s: float = 180.0) -> None:
+    """Wait until the monitor writing `path` (with --diagnostics) saw the voter's decisions status: the
+    voter is configured and active (its diagnostics start at configure, autostart activates it next)."""
+    deadline = time.time() + limit_s
+    while time.time() < deadline and voter.poll() is None:
+        if any(r["k"] == "diag" and any("decided" in values for values in r["status"].values()) for r in read_records(path)):
+            return
+        time.sleep(0.2)
+    raise RuntimeError(f"the voter {'exited' if voter.poll() is not None else 'published no diagnostics'} "
+                       f"(logs in {path.parent})")
 
 
 def played_frames(player_log: str) -> int:

@@ -16,6 +16,7 @@ voter's own counters.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import random
 import signal
@@ -27,7 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from _graph import (BALLOTS_BAG, EIGHT, IMAGES_BAG, Processes, cpu_percent, first_image, frame_index, monitor_argv,
-                    node_argv, played_frames, proc_stats, read_records, send_times)
+                    node_argv, played_frames, proc_stats, read_records, send_times, wait_for_voter)
 
 # The graph's command lines: today's node parameters and topics, in one place.
 TECHNIQUE_MODULE, VOTER_MODULE, PLAYER_MODULE = "vpr_technique_nodes.technique_node", "vpr_voter.voter_node", "vpr_voter.player"
@@ -35,7 +36,8 @@ TECHNIQUE_PARAMS = {"technique": "precomputed", "matrix_path": BALLOTS_BAG, "cyc
                     "top_k": 20, "image_qos": "reliable"}  # + label:=NAME per node
 MIN_VOTERS = 4
 VOTER_PARAMS = {"rule": "condorcet", "voters": EIGHT, "timeout": 0.5, "min_voters": MIN_VOTERS}
-IMAGE_TOPIC, BALLOT_TOPIC, MATCH_TOPIC = "/vpr/query/image", "/vpr/ballots", "/vpr/place_match"
+IMAGE_TOPIC, BALLOT_TOPIC, MATCH_TOPIC, DIAGNOSTICS_TOPIC = "/vpr/query/image", "/vpr/ballots", "/vpr/place_match", "/diagnostics"
+MATCH_SETTLE_S = 2.0  # after the voter's first /diagnostics (it is active), for DDS to match its ballot subscription
 
 FLAT_MIB_PER_MIN = 0.5
 WARM_UP_S = 30.0  # a process's RSS drift is measured from this long after its start
@@ -82,7 +84,11 @@ def main() -> int:
             start_technique(name)
         start_voter()
         graph.start("monitor", monitor_argv(folder / "monitor.jsonl", images=IMAGE_TOPIC, ballots=BALLOT_TOPIC,
-                                            matches=MATCH_TOPIC), env)
+                                            matches=MATCH_TOPIC, diagnostics=DIAGNOSTICS_TOPIC), env)
+        # The player waits for the image subscribers (the techniques, the monitor); the voter subscribes to
+        # the ballots only once active: frames played before would be lost to it at start-up.
+        wait_for_voter(folder / "monitor.jsonl", graph.procs["voter"])
+        time.sleep(MATCH_SETTLE_S)
         player = graph.start("player", [sys.executable, "-m", PLAYER_MODULE, str(IMAGES_BAG), "--rate", str(args.rate), "--loop",
                                         "--duration", str(args.duration), "--wait-for", str(len(EIGHT) + 1)], env)
         start = first_image(folder / "monitor.jsonl", player)
@@ -122,6 +128,9 @@ def main() -> int:
         return 130
     finally:
         graph.stop_all()
+    (folder / "resources.jsonl").write_text("".join(
+        json.dumps({"t": t - start, "name": name, "pid": pid, "cpu_s": cpu, "rss_mib": rss}) + "\n"
+        for t, name, pid, cpu, rss in samples))
     report(args, folder, graph, events, samples, start)
     return 0
 
@@ -206,16 +215,18 @@ def resources(samples, start: float, duration: float) -> None:
             print(f"  {edge + step:7.0f}  {v_rss:9.1f}  {v_cpu:9.1f}  {statistics.median(t_rss) if t_rss else float('nan'):13.1f}"
                   f"/{max(t_rss, default=float('nan')):.1f}  {t_cpu:19.1f}")
         edge += step
-    drifts: dict[str, list[float]] = {"voter": [], "technique": []}
+    drifts: dict[str, list[tuple[float, str]]] = {"voter": [], "technique": []}
     for pid, series in by_pid.items():
         steady = [s for s in series if s[0] - series[0][0] >= WARM_UP_S]
         if len(steady) >= 2 and steady[-1][0] - steady[0][0] >= 60.0:
-            drifts["voter" if names[pid] == "voter" else "technique"].append(slope_per_minute(steady))
+            who = (f"{names[pid]} (pid {pid}, {steady[0][0] - start:.0f}-{steady[-1][0] - start:.0f} s, "
+                   f"{steady[0][2]:.1f} -> {steady[-1][2]:.1f} MiB)")
+            drifts["voter" if names[pid] == "voter" else "technique"].append((slope_per_minute(steady), who))
     for role, values in drifts.items():
         if values:
-            worst = max(values, key=abs)
+            worst, who = max(values, key=lambda v: abs(v[0]))
             print(f"{role} RSS drift: worst {worst:+.3f} MiB/min over {len(values)} process(es) that ran >= 1 min "
-                  f"-> {'flat' if abs(worst) < FLAT_MIB_PER_MIN else 'NOT flat'} (flat: under {FLAT_MIB_PER_MIN} MiB/min)")
+                  f"-> {'flat' if abs(worst) < FLAT_MIB_PER_MIN else 'NOT flat'} (flat: under {FLAT_MIB_PER_MIN} MiB/min): {who}")
         else:
             print(f"{role} RSS drift: no {role} process ran a minute past its start-up (run longer)")
     if len(voter_cpu) >= 2:
