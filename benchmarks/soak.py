@@ -4,8 +4,11 @@ is killed (SIGKILL) and restarted 5 s later, and once, half-way, the voter is ki
 
 Prints whether every frame that had at least `min_voters` live techniques (and a running voter) was
 decided, what each kill cost (frames right after it with no ballot at all, or undecided), and the
-voter's and the techniques' resident memory and CPU over time, with the RSS drift per minute of every
-process that ran for at least a minute (flat: under 0.5 MiB/min).
+voter's and the techniques' resident memory and CPU over time: the RSS drift per minute of every
+process over each stretch of at least a minute outside the minute after the voter's kill (flat: under
+0.5 MiB/min), and the largest rise within 30 s anywhere (a step, such as the techniques' when the
+voter's restart takes the CPU and images queue in their subscriptions). The samples are kept in the
+log folder (resources.jsonl).
 
 A technique is live from its start until it is killed, and again from its first ballot after its
 restart; frames are timed by a monitor on the image topic, so the figures do not depend on the
@@ -27,6 +30,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from vpr_technique_nodes.technique_interface import RELIABLE_IMAGE_DEPTH
+
 from _graph import (BALLOTS_BAG, EIGHT, IMAGES_BAG, Processes, cpu_percent, first_image, frame_index, monitor_argv,
                     node_argv, played_frames, proc_stats, read_records, send_times, wait_for_voter)
 
@@ -41,6 +46,13 @@ MATCH_SETTLE_S = 2.0  # after the voter's first /diagnostics (it is active), for
 
 FLAT_MIB_PER_MIN = 0.5
 WARM_UP_S = 30.0  # a process's RSS drift is measured from this long after its start
+# A technique's RSS grows in steps when images queue in its reliable subscription (a restart taking the
+# CPU): Fast DDS keeps the payload pool it grew, up to the subscription's depth (a 300-frame burst leaves
+# +17.6 MiB in a bare rclpy subscriber, not returned by malloc_trim). Memory within that bound is no leak.
+IMAGE_BYTES = 160 * 120 * 3  # bags/corridor's frames, rgb8
+POOL_MIB = RELIABLE_IMAGE_DEPTH * IMAGE_BYTES / 2**20
+RECOVERY_S = 60.0  # after the voter's kill: a disruption, left out of the RSS drift (its step is printed)
+STEP_S = 30.0  # the largest rise of RSS within this long is printed (a one-off step, e.g. at the voter's kill)
 AFTER_KILL_S = 2.0  # a kill's frames: those sent in the AFTER_KILL_S seconds after it
 IN_FLIGHT_S = 1.0  # frames sent this long before the voter's kill may die with it (pending, or not yet sent on)
 
@@ -185,12 +197,14 @@ def report(args, folder: Path, graph: Processes, events: list[Event], samples, s
           f" -> every such frame decided: {'yes' if not missed else 'NO'}")
     if missed:
         print("  undecided: " + ", ".join(f"{sent[f] - start:.2f} s" for f in missed[:20]) + (" ..." if len(missed) > 20 else ""))
-    resources(samples, start, args.duration)
+    voter_kills = [e.killed - start for e in events if e.name == "voter"]
+    resources(samples, start, args.duration, [(t, t + RECOVERY_S) for t in voter_kills])
     print(f"logs: {folder}")
 
 
-def resources(samples, start: float, duration: float) -> None:
-    """RSS and CPU per interval, and the RSS drift of every process that ran at least a minute."""
+def resources(samples, start: float, duration: float, disruptions: list[tuple[float, float]] = ()) -> None:
+    """RSS and CPU per interval; the RSS drift of every process over each stretch of at least a minute
+    between `disruptions` (seconds from `start`: the voter's kill and its recovery), and the largest rise."""
     step = 60.0 if duration >= 300 else max(duration / 6, 5.0)
     by_pid: dict[int, list[tuple[float, float, float]]] = {}
     names: dict[int, str] = {}
@@ -215,20 +229,41 @@ def resources(samples, start: float, duration: float) -> None:
             print(f"  {edge + step:7.0f}  {v_rss:9.1f}  {v_cpu:9.1f}  {statistics.median(t_rss) if t_rss else float('nan'):13.1f}"
                   f"/{max(t_rss, default=float('nan')):.1f}  {t_cpu:19.1f}")
         edge += step
-    drifts: dict[str, list[tuple[float, str]]] = {"voter": [], "technique": []}
-    for pid, series in by_pid.items():
-        steady = [s for s in series if s[0] - series[0][0] >= WARM_UP_S]
-        if len(steady) >= 2 and steady[-1][0] - steady[0][0] >= 60.0:
-            who = (f"{names[pid]} (pid {pid}, {steady[0][0] - start:.0f}-{steady[-1][0] - start:.0f} s, "
-                   f"{steady[0][2]:.1f} -> {steady[-1][2]:.1f} MiB)")
-            drifts["voter" if names[pid] == "voter" else "technique"].append((slope_per_minute(steady), who))
-    for role, values in drifts.items():
-        if values:
-            worst, who = max(values, key=lambda v: abs(v[0]))
-            print(f"{role} RSS drift: worst {worst:+.3f} MiB/min over {len(values)} process(es) that ran >= 1 min "
-                  f"-> {'flat' if abs(worst) < FLAT_MIB_PER_MIN else 'NOT flat'} (flat: under {FLAT_MIB_PER_MIN} MiB/min): {who}")
-        else:
-            print(f"{role} RSS drift: no {role} process ran a minute past its start-up (run longer)")
+    def stretches(series):
+        """The series cut at the disruptions: the parts of at least a minute."""
+        parts, part = [], []
+        for x in series:
+            if any(a <= x[0] - start < b for a, b in disruptions):
+                parts, part = parts + [part], []
+            else:
+                part.append(x)
+        return [q for q in parts + [part] if len(q) >= 2 and q[-1][0] - q[0][0] >= 60.0]
+
+    for role in ("voter", "technique"):
+        drifts, steps = [], []
+        for pid, series in by_pid.items():
+            if (names[pid] == "voter") != (role == "voter"):
+                continue
+            steady = [x for x in series if x[0] - series[0][0] >= WARM_UP_S]
+            for part in stretches(steady):
+                drifts.append((slope_per_minute(part), f"{names[pid]} (pid {pid}) {part[0][0] - start:.0f}-{part[-1][0] - start:.0f} s: "
+                                                       f"{part[0][2]:.1f} -> {part[-1][2]:.1f} MiB"))
+            for a, b in zip(steady, steady[int(STEP_S):]):
+                steps.append((b[2] - a[2], f"{names[pid]} (pid {pid}) {a[2]:.1f} -> {b[2]:.1f} MiB at {a[0] - start:.0f}-{b[0] - start:.0f} s"))
+        if not drifts:
+            print(f"{role} RSS drift: no {role} process ran a minute past its start-up between disruptions (run longer)")
+            continue
+        worst, who = max(drifts, key=lambda v: abs(v[0]))
+        print(f"{role} RSS drift: worst {worst:+.3f} MiB/min over {len(drifts)} stretch(es) of >= 1 min "
+              f"-> {'flat' if abs(worst) < FLAT_MIB_PER_MIN else 'NOT flat'} (flat: under {FLAT_MIB_PER_MIN} MiB/min), {who}")
+        print(f"{role} RSS largest rise within {STEP_S:.0f} s: {max(steps)[1] if steps else '-'}")
+        if role == "technique":
+            growth = [(max(x[2] for x in series) - series[min(int(WARM_UP_S), len(series) - 1)][2], names[pid])
+                      for pid, series in by_pid.items() if names[pid] != "voter" and len(series) > WARM_UP_S]
+            most, who = max(growth, default=(0.0, "-"))
+            print(f"technique RSS growth past start-up: at most {most:+.1f} MiB ({who}); the bound of the reliable image "
+                  f"subscription's payload pool, {RELIABLE_IMAGE_DEPTH} frames x {IMAGE_BYTES:,} bytes = {POOL_MIB:.1f} MiB: "
+                  f"{'within' if most <= POOL_MIB + 2.0 else 'BEYOND'} it (+2 MiB)")
     if len(voter_cpu) >= 2:
         first, last = voter_cpu[0], voter_cpu[-1]
         flat = abs(last - first) <= max(2.0, 0.25 * statistics.fmean(voter_cpu))
