@@ -24,7 +24,7 @@ Prints frames sent, decided, ballots lost and late, latency p50/p99 (image publi
 host -> PlaceMatch on the voter's host, and the voter's own decision_latency), and per outage the
 frames sent around it (from 1 s before to 1 s after) without a decision or with missing voters.
 
-    sudo python benchmarks/bench_network.py [--duration 60] [--rate 30] [--rate-mbit 20]
+    sudo python benchmarks/bench_network.py [--duration 60] [--rate 30] [--rate-mbit 20] [--image-qos reliable]
 """
 from __future__ import annotations
 
@@ -44,7 +44,9 @@ from _graph import (BALLOTS_BAG, EIGHT, IMAGES_BAG, Processes, diagnostic_values
 # The graph's command lines: today's node parameters and topics, in one place.
 TECHNIQUE_MODULE, VOTER_MODULE, PLAYER_MODULE = "vpr_technique_nodes.technique_node", "vpr_voter.voter_node", "vpr_voter.player"
 TECHNIQUE_PARAMS = {"technique": "precomputed", "matrix_path": BALLOTS_BAG, "cycle": True, "reference_set": "corridor/ref",
-                    "top_k": 20, "image_qos": "reliable"}  # + label:=NAME per node
+                    "top_k": 20, "image_qos": "sensor_data"}  # + label:=NAME per node
+# sensor_data, the node's default, is what techniques on other hosts should use: reliable images over a
+# link they nearly fill collapse (resends into full queues); --image-qos reliable shows it.
 VOTER_PARAMS = {"rule": "condorcet", "voters": EIGHT, "timeout": 0.5}
 IMAGE_TOPIC, BALLOT_TOPIC, MATCH_TOPIC, DIAGNOSTICS_TOPIC = "/vpr/query/image", "/vpr/ballots", "/vpr/place_match", "/diagnostics"
 VOTER_BALLOTS_STATUS = "ballots of {}"  # the end of the name of the voter's /diagnostics status per technique
@@ -213,7 +215,7 @@ def main() -> int:
     parser.add_argument("--outage-targets", default="player,voter,technique",
                         help="links taken down in turn: player, voter, technique (the next technique host each time)")
     parser.add_argument("--image-qos", choices=IMAGE_QOS, default=TECHNIQUE_PARAMS["image_qos"],
-                        help="the techniques' image subscription (default %(default)s, as bench_voter.py)")
+                        help="the techniques' image subscription (default %(default)s, the node's default)")
     parser.add_argument("--delay-ms", type=float, default=20.0, help="netem delay per link end, where netem exists")
     parser.add_argument("--jitter-ms", type=float, default=5.0)
     parser.add_argument("--loss", type=float, default=0.5, help="netem loss per link end (%%), where netem exists")
