@@ -417,15 +417,19 @@ def test_ros2bag_player_graph_decides_the_frames_that_ros2_bag_play_publishes(tm
                                "--namespace", "/robot1"], env=ros_env, stdout=log, stderr=subprocess.STDOUT)
     publisher = recorder.node.create_publisher(CompressedImage, target, QoSProfile(depth=10))
     try:
-        def ready():  # as a user would wait: the technique and the voter have started, and are seen
-            node = recorder.node
-            return (publisher.get_subscription_count() >= 1 and node.count_subscribers("/robot1/vpr/ballots") >= 2
-                    and node.count_publishers("/robot1/vpr/ballots") >= 1
-                    and node.count_publishers("/robot1/vpr/place_match") >= 1)
+        def readers(status: str, key: str) -> int:  # a writer's matched readers, as its node reports them
+            values = [dict((v.key, v.value) for v in s.values) for a in recorder.get("/diagnostics") for s in a.status
+                      if s.name.startswith(status)]
+            return int(values[-1][key]) if values else 0
+
+        def ready():  # matched by each writer, not only seen: the images reach the technique, its ballots the
+            # voter and the recorder (two readers), the voter's matches the recorder
+            return (publisher.get_subscription_count() >= 1
+                    and readers("/robot1/sad: technique", "ballot_subscribers") >= 2
+                    and readers("/robot1/voter: decisions", "match_subscribers") >= 1)
 
         recorder.wait_for(lambda: ready() or launch.poll() is not None, 90, "the technique and the voter")
         assert launch.poll() is None, (tmp_path / "launch.log").read_text()[-3000:]
-        time.sleep(1.5)  # seen is not yet matched: DDS matches each writer with each reader on its own
         for msg in recorded:
             out = CompressedImage(format=msg.format, data=msg.data.tobytes())
             out.header.stamp.sec, out.header.stamp.nanosec = msg.header.stamp.sec, msg.header.stamp.nanosec

@@ -76,7 +76,9 @@ def test_diagnostics_warn_on_every_problem_since_the_last_report_and_never_repor
     core.add(ballot(5, "sad", [1]), 0.0)
     core.add(ballot(5, "sad", [1]), 0.1)  # late
     core.sync.reject("hog")  # malformed
-    statuses = {s.hardware_id: s for s in diagnostics.statuses(core, "plurality", empty, empty, match_publishers=2)}
+    statuses = {s.hardware_id: s for s in diagnostics.statuses(core, "plurality", empty, empty, match_publishers=2,
+                                                              match_subscribers=3)}
+    assert dict(statuses["voter"].values)["match_subscribers"] == "3"  # readers matched to the match writer
     assert statuses["sad"].level == "WARN" and "1 late (ballots after their frame was decided)" in statuses["sad"].message
     assert statuses["hog"].level == "WARN" and "malformed" in statuses["hog"].message
     assert statuses["voter"].level == "WARN" and "2 publishers on the match topic" in statuses["voter"].message

@@ -194,7 +194,9 @@ class TechniqueNode(ManagedNode):
         values += [(f"failed_{kind}", str(n)) for kind, n in sorted(self.failures.items())]
         values += [("compute_p50_ms", f"{recent[len(recent) // 2] * 1e3:.3f}" if recent else "n/a"),
                    ("compute_max_ms", f"{recent[-1] * 1e3:.3f}" if recent else "n/a"),
-                   ("reference_set", self.reference_set)]
+                   ("reference_set", self.reference_set),
+                   # readers matched to the ballot writer: 0 while no voter listens (a ballot then reaches nobody)
+                   ("ballot_subscribers", str(self.publisher.get_subscription_count() if self.publisher else 0))]
         node = self.get_fully_qualified_name()  # the node, not the technique: the voter reports per technique
         status = Status(f"{node}: technique {self.label}", "WARN" if problems else "OK",
                         "; ".join(problems) if problems else "ok", node, tuple(values))

@@ -37,7 +37,7 @@ def section() -> str:
         "",
         f"Diagnostics, per technique (`<node>: ballots of <technique>`): {technique_counts}. For the decisions "
         f"(`<node>: decisions`): {frame_counts}, `pending`, `rule`, `reference_set`, `reference_count`, "
-        "`pose_suppressed`, and the latency from a frame's first ballot to its publish (`latency_p50_ms`, "
+        "`pose_suppressed`, `match_subscribers` (readers matched to its match writer), and the latency from a frame's first ballot to its publish (`latency_p50_ms`, "
         "`latency_p99_ms`, `latency_max_ms`, `latency_samples` over complete frames, the same with "
         "`timed_out_` for frames decided at their timeout; `n/a` without samples). A status is WARN while one of "
         "its problem counters grew since the previous report (1 Hz).",
@@ -56,7 +56,8 @@ def section() -> str:
         "",
         "Diagnostics (`<node>: technique <name>`): `received`, `answered`, `skipped` (waited longer than "
         "`max_delay` with a newer frame behind it: an abstention was published), `failed` (and `failed_<kind>`: an abstention "
-        "was published), `compute_p50_ms`, `compute_max_ms`; WARN while frames were skipped or failed since the "
+        "was published), `compute_p50_ms`, `compute_max_ms`, `ballot_subscribers` (readers matched to its ballot "
+        "writer, the voter among them); WARN while frames were skipped or failed since the "
         "previous report.",
         END,
     ])

@@ -51,7 +51,7 @@ class VoterDiagnostics:
         return [f"{counts[p] - before[p]} {p} ({EXPLAIN[p]})" for p in problems if counts[p] > before[p]]
 
     def statuses(self, core: VoterCore, rule: str, complete: LatencyWindow, timed_out: LatencyWindow,
-                 match_publishers: int = 1) -> list[Status]:
+                 match_publishers: int = 1, match_subscribers: int = 0) -> list[Status]:
         out = []
         sync = core.sync
         for technique in sorted(set(sync.counts) | set(sync.expected())):
@@ -66,7 +66,8 @@ class VoterDiagnostics:
             recent.append(f"{match_publishers} publishers on the match topic: another voter publishes there too")
         values = [(k, str(frames[k])) for k in FRAME_COUNTS + ("fallback", "refused")]
         values += [("pending", str(len(sync.pending))), ("rule", rule), ("reference_set", sync.reference_set),
-                   ("reference_count", str(sync.reference_count)), ("pose_suppressed", str(core.counts["pose_suppressed"]))]
+                   ("reference_count", str(sync.reference_count)), ("pose_suppressed", str(core.counts["pose_suppressed"])),
+               ("match_subscribers", str(match_subscribers))]
         values += latency_values("latency_", complete) + latency_values("timed_out_latency_", timed_out)
         out.append(Status(f"{self.node_name}: decisions", "WARN" if recent else "OK",
                           "; ".join(recent) if recent else f"rule {rule}", "voter", tuple(values)))

@@ -174,8 +174,9 @@ class VoterNode(ManagedNode):
         if publishers > 1:
             self.warn("publishers", f"{publishers} publishers on {self.match_publisher.topic_name}: another voter "
                       "publishes decisions there too; give each voter its own namespace or match_topic")
+        subscribers = self.match_publisher.get_subscription_count() if self.match_publisher else 0  # matched readers
         statuses = self.diagnostics.statuses(self.core, self.values["rule"], self.latencies,
-                                             self.timed_out_latencies, publishers)
+                                             self.timed_out_latencies, publishers, subscribers)
         self.diagnostics_publisher.publish(diagnostic_array(statuses, self.get_clock().now().to_msg()))
 
 
