@@ -393,7 +393,7 @@ def test_ros2bag_player_graph_decides_the_frames_that_ros2_bag_play_publishes(tm
     from rclpy.qos import QoSProfile
     from sensor_msgs.msg import CompressedImage
 
-    from helpers.graph import Recorder
+    from helpers.graph import Recorder, reported
     from vpr_msgs.msg import Ballot, PlaceMatch
 
     config = tmp_path / "ros2bag.yaml"
@@ -417,16 +417,11 @@ def test_ros2bag_player_graph_decides_the_frames_that_ros2_bag_play_publishes(tm
                                "--namespace", "/robot1"], env=ros_env, stdout=log, stderr=subprocess.STDOUT)
     publisher = recorder.node.create_publisher(CompressedImage, target, QoSProfile(depth=10))
     try:
-        def readers(status: str, key: str) -> int:  # a writer's matched readers, as its node reports them
-            values = [dict((v.key, v.value) for v in s.values) for a in recorder.get("/diagnostics") for s in a.status
-                      if s.name.startswith(status)]
-            return int(values[-1][key]) if values else 0
-
         def ready():  # matched by each writer, not only seen: the images reach the technique, its ballots the
             # voter and the recorder (two readers), the voter's matches the recorder
             return (publisher.get_subscription_count() >= 1
-                    and readers("/robot1/sad: technique", "ballot_subscribers") >= 2
-                    and readers("/robot1/voter: decisions", "match_subscribers") >= 1)
+                    and reported(recorder, "/robot1/sad: technique sad", "ballot_subscribers") >= 2
+                    and reported(recorder, "/robot1/voter: decisions", "match_subscribers") >= 1)
 
         recorder.wait_for(lambda: ready() or launch.poll() is not None, 90, "the technique and the voter")
         assert launch.poll() is None, (tmp_path / "launch.log").read_text()[-3000:]

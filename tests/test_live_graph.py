@@ -11,7 +11,7 @@ from collections import defaultdict
 import numpy as np
 import pytest
 
-from helpers.graph import BAG, BALLOTS_BAG, Graph, Recorder
+from helpers.graph import BAG, BALLOTS_BAG, Graph, Recorder, wait_until_matched
 from vpr_msgs_py.dataset import query_stamp_ns
 from vpr_msgs_py.stamps import stamp_to_ns
 from vpr_voter.rules import PAPER_RULES
@@ -19,6 +19,7 @@ from vpr_voter.voting import vote_batch
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 TECHNIQUES = ["HybridNet", "hog", "sad"]  # sorted, as the voter orders ballots
+TECHNIQUE_STATUSES = ("/hybridnet: technique HybridNet", "/hog: technique hog", "/sad: technique sad")
 
 
 @pytest.fixture
@@ -45,20 +46,19 @@ def by_stamp(messages) -> dict[int, list]:
 
 
 def test_every_frame_gets_one_match_and_live_equals_offline_for_every_paper_rule(graph):
+    from diagnostic_msgs.msg import DiagnosticArray
     from vpr_msgs.msg import Ballot, PlaceMatch
 
     frames = 30
     topics = {f"/vpr/match/{rule}": PlaceMatch for rule in PAPER_RULES}
-    recorder = Recorder({"/vpr/ballots": Ballot, **topics})
+    recorder = Recorder({"/vpr/ballots": Ballot, "/diagnostics": DiagnosticArray, **topics})
     try:
         for rule in PAPER_RULES:
             graph.voter(f"voter_{rule}", rule=rule, voters=TECHNIQUES, timeout=5.0, top_k=0, match_topic=f"/vpr/match/{rule}",
                         record=str(graph.logs / f"{rule}.jsonl"))
         start_techniques(graph)
-        recorder.wait_for(lambda: recorder.node.count_subscribers("/vpr/ballots") >= 1 + len(PAPER_RULES) and
-                          recorder.node.count_publishers("/vpr/ballots") >= len(TECHNIQUES) and
-                          all(recorder.node.count_publishers(t) >= 1 for t in topics), 60, "the voters")
-        time.sleep(1.0)  # seen is not yet matched: DDS matches each writer with each reader on its own
+        wait_until_matched(recorder, {**{status: ("ballot_subscribers", 1 + len(PAPER_RULES)) for status in TECHNIQUE_STATUSES},
+                                      **{f"/voter_{rule}: decisions": ("match_subscribers", 1) for rule in PAPER_RULES}})
         graph.start("player", "vpr_voter.player", str(BAG), "--rate", "10", "--count", str(frames), "--wait-for", "3")
         try:
             recorder.wait_for(lambda: all(len(recorder.get(t)) >= frames for t in topics), 120, "a match for every frame")
@@ -131,10 +131,8 @@ def test_a_killed_technique_is_named_missing_then_counted_back_in_and_the_rule_s
     try:
         graph.voter("voter", rule="condorcet", voters=TECHNIQUES, timeout=1.0)
         start_techniques(graph)
-        recorder.wait_for(lambda: recorder.node.count_subscribers("/vpr/ballots") >= 2 and
-                          recorder.node.count_publishers("/vpr/ballots") >= len(TECHNIQUES) and
-                          recorder.node.count_publishers("/vpr/place_match") >= 1, 60, "the voter")
-        time.sleep(1.0)
+        wait_until_matched(recorder, {**{status: ("ballot_subscribers", 2) for status in TECHNIQUE_STATUSES},
+                                      "/voter: decisions": ("match_subscribers", 1)})
         graph.start("player", "vpr_voter.player", str(BAG), "--rate", "4", "--count", str(frames), "--wait-for", "3")
         matches = lambda: recorder.get("/vpr/place_match")  # noqa: E731
         recorder.wait_for(lambda: len(matches()) >= 10, 60, "the first decisions")

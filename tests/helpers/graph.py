@@ -107,3 +107,21 @@ class Recorder:
         self.executor.shutdown()
         self.node.destroy_node()
         self.context.try_shutdown()
+
+
+def reported(recorder: Recorder, status: str, key: str) -> int:
+    """The last value of `key` in the /diagnostics status named `status` (0 before one arrives); the
+    recorder must record "/diagnostics"."""
+    values = [dict((v.key, v.value) for v in s.values) for a in recorder.get("/diagnostics") for s in a.status
+              if s.name == status]
+    return int(values[-1][key]) if values else 0
+
+
+def wait_until_matched(recorder: Recorder, readers: dict[str, tuple[str, int]], timeout: float = 60.0) -> None:
+    """Wait until each writer has matched its readers, as its node reports them on /diagnostics:
+    `readers` maps a status name to (key, count), e.g. {"/hog: technique hog": ("ballot_subscribers", 2)}.
+    Seen in the graph is not matched: DDS matches each writer with each reader on its own, and a writer
+    sends nothing to a reader it has not matched yet."""
+    recorder.wait_for(lambda: all(reported(recorder, status, key) >= n for status, (key, n) in readers.items()),
+                      timeout, f"the writers to match their readers: {readers}")
+
