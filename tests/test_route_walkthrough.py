@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from conftest import require_shared
-from helpers.graph import Graph, Recorder
+from helpers.graph import Graph, Recorder, wait_until_matched
 from helpers.robot_bag import CAMPUS, campus_run
 from vpr_msgs_py.dataset_bags import read_query_poses, read_reference_poses
 from vpr_msgs_py.stamps import stamp_to_ns
@@ -32,6 +32,7 @@ def graph(in_domain, tmp_path):
 
 
 def test_a_robot_bag_becomes_a_map_and_a_later_run_gets_poses_near_its_true_positions(graph, tmp_path):
+    from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseWithCovarianceStamped
     from vpr_msgs.msg import PlaceMatch
 
@@ -46,13 +47,16 @@ def test_a_robot_bag_becomes_a_map_and_a_later_run_gets_poses_near_its_true_posi
     truth = read_query_poses(query_bag)
     places = read_reference_poses(map_bag)
 
-    recorder = Recorder({"/vpr/pose": PoseWithCovarianceStamped, "/vpr/place_match": PlaceMatch})
+    recorder = Recorder({"/vpr/pose": PoseWithCovarianceStamped, "/vpr/place_match": PlaceMatch,
+                         "/diagnostics": DiagnosticArray})
     try:
         graph.voter("voter", reference=str(map_bag), voters=["hog", "sad"], timeout=5.0, top_k=10, **POSE_PARAMETERS)
         for name in ("hog", "sad"):
             graph.technique(name, technique=name, reference=str(map_bag), top_k=10, image_qos="reliable")
         try:
-            recorder.wait_for(lambda: recorder.node.count_subscribers("/vpr/ballots") >= 1, 60, "the voter")
+            wait_until_matched(recorder, {"/hog: technique hog": ("ballot_subscribers", 1),
+                                          "/sad: technique sad": ("ballot_subscribers", 1),
+                                          "/voter: decisions": ("match_subscribers", 1)})
             graph.start("player", "vpr_voter.player", str(query_bag), "--rate", "4", "--wait-for", "2")
             recorder.wait_for(lambda: len(recorder.get("/vpr/pose")) >= len(truth), 90, "a pose for every query")
         except AssertionError as error:

@@ -19,6 +19,17 @@ def graph(in_domain, tmp_path):
     g.stop_all()
 
 
+def wait_for_technique(recorder: Recorder, publisher, what: str) -> None:
+    """Until the technique is matched both ways: `publisher`'s images reach it, and its ballot writer has
+    matched the recorder (`ballot_subscribers` on its /diagnostics)."""
+    def ballot_readers() -> int:
+        last = [dict((v.key, v.value) for v in s.values) for a in recorder.get("/diagnostics") for s in a.status
+                if ": technique " in s.name]
+        return int(last[-1].get("ballot_subscribers", 0)) if last else 0
+
+    recorder.wait_for(lambda: publisher.get_subscription_count() > 0 and ballot_readers() >= 1, 60, what)
+
+
 def image_msg(stamp_sec: int, encoding="rgb8", height=120, width=160, step=None, data=None):
     from sensor_msgs.msg import Image
 
@@ -31,6 +42,7 @@ def image_msg(stamp_sec: int, encoding="rgb8", height=120, width=160, step=None,
 
 def test_bad_frames_are_skipped_with_one_warning_each_and_good_frames_still_get_ballots(graph, tmp_path):
     from sensor_msgs.msg import Image
+    from diagnostic_msgs.msg import DiagnosticArray
     from vpr_msgs.msg import Ballot
 
     refs = tmp_path / "refs"
@@ -38,11 +50,10 @@ def test_bad_frames_are_skipped_with_one_warning_each_and_good_frames_still_get_
     for i in range(5):
         cv2.imwrite(str(refs / f"{i:03d}.png"), np.random.default_rng(i).integers(0, 255, (120, 160, 3), dtype=np.uint8))
     graph.technique("sad", technique="sad", reference=str(refs), top_k=3)
-    recorder = Recorder({"/vpr/ballots": Ballot})
+    recorder = Recorder({"/vpr/ballots": Ballot, "/diagnostics": DiagnosticArray})
     try:
         publisher = recorder.node.create_publisher(Image, "/vpr/query/image", 10)
-        recorder.wait_for(lambda: publisher.get_subscription_count() > 0, 60, "the technique node to subscribe")
-        time.sleep(0.5)
+        wait_for_technique(recorder, publisher, "the technique node to subscribe")
         bad = [image_msg(1, encoding="yuv422"), image_msg(2, data=b"\x00" * 100), image_msg(3, height=0, width=0, step=0, data=b""),
                image_msg(4, encoding="yuv422"), image_msg(5, step=10)]
         good = image_msg(9)
@@ -103,16 +114,17 @@ def test_a_misspelt_or_out_of_range_parameter_stops_the_node_with_one_line_and_e
 def test_a_16_bit_png_does_not_stop_the_node_and_gets_a_ballot(graph):
     """Before: a valid 16-bit PNG on the compressed topic killed the hog node (cv2.error)."""
     from sensor_msgs.msg import CompressedImage
+    from diagnostic_msgs.msg import DiagnosticArray
     from vpr_msgs.msg import Ballot
 
     graph.technique("hog", technique="hog", reference=str(BAG), top_k=5, compressed=True, image_qos="reliable")
-    recorder = Recorder({"/vpr/ballots": Ballot})
+    recorder = Recorder({"/vpr/ballots": Ballot, "/diagnostics": DiagnosticArray})
     try:
         from rclpy.qos import QoSProfile, ReliabilityPolicy
 
         publisher = recorder.node.create_publisher(CompressedImage, "/vpr/query/image/compressed",
                                                    QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
-        recorder.wait_for(lambda: publisher.get_subscription_count() > 0, 60, "the hog node to subscribe")
+        wait_for_technique(recorder, publisher, "the hog node to subscribe")
         deep = (np.random.default_rng(0).integers(0, 65535, (120, 160, 3))).astype(np.uint16)
         for stamp, image in ((1, deep), (2, deep[:, :, 0]), (3, (deep >> 8).astype(np.uint8))):
             msg = CompressedImage(format="png", data=cv2.imencode(".png", image)[1].tobytes())
@@ -133,15 +145,15 @@ def test_a_technique_slower_than_the_camera_answers_the_newest_frame_and_abstain
     frames that waited longer than max_delay (20 ms here) behind newer ones are skipped with an abstention."""
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Image
+    from diagnostic_msgs.msg import DiagnosticArray
     from vpr_msgs.msg import Ballot
 
     graph.technique("hog", technique="hog", reference=str(BAG), top_k=5, image_qos="reliable", max_delay=0.02)
-    recorder = Recorder({"/vpr/ballots": Ballot})
+    recorder = Recorder({"/vpr/ballots": Ballot, "/diagnostics": DiagnosticArray})
     try:
         publisher = recorder.node.create_publisher(Image, "/vpr/query/image",
                                                    QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
-        recorder.wait_for(lambda: publisher.get_subscription_count() > 0, 60, "the hog node to subscribe")
-        time.sleep(0.5)
+        wait_for_technique(recorder, publisher, "the hog node to subscribe")
         frames = 40
         for stamp in range(1, frames + 1):  # faster than hog's ~5 ms per frame
             publisher.publish(image_msg(stamp))
@@ -164,15 +176,15 @@ def test_a_burst_of_frames_to_a_fast_technique_is_answered_in_full(graph):
     technique clears within max_delay (0.25 s by default)."""
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Image
+    from diagnostic_msgs.msg import DiagnosticArray
     from vpr_msgs.msg import Ballot
 
     graph.technique("sad", technique="sad", reference=str(BAG), top_k=5, image_qos="reliable")
-    recorder = Recorder({"/vpr/ballots": Ballot})
+    recorder = Recorder({"/vpr/ballots": Ballot, "/diagnostics": DiagnosticArray})
     try:
         publisher = recorder.node.create_publisher(Image, "/vpr/query/image",
                                                    QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
-        recorder.wait_for(lambda: publisher.get_subscription_count() > 0, 60, "the sad node to subscribe")
-        time.sleep(0.5)
+        wait_for_technique(recorder, publisher, "the sad node to subscribe")
         for stamp in range(1, 11):
             publisher.publish(image_msg(stamp))
         recorder.wait_for(lambda: len(recorder.get("/vpr/ballots")) >= 10, 30, "ten ballots")
@@ -188,15 +200,15 @@ def test_a_burst_longer_than_ten_frames_loses_no_frame(graph):
     without a ballot or an abstention. Now every frame of the burst gets exactly one ballot."""
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Image
+    from diagnostic_msgs.msg import DiagnosticArray
     from vpr_msgs.msg import Ballot
 
     graph.technique("sad", technique="sad", reference=str(BAG), top_k=5, image_qos="reliable")
-    recorder = Recorder({"/vpr/ballots": Ballot})
+    recorder = Recorder({"/vpr/ballots": Ballot, "/diagnostics": DiagnosticArray})
     try:
         publisher = recorder.node.create_publisher(Image, "/vpr/query/image",
                                                    QoSProfile(depth=300, reliability=ReliabilityPolicy.RELIABLE))
-        recorder.wait_for(lambda: publisher.get_subscription_count() > 0, 60, "the sad node to subscribe")
-        time.sleep(0.5)
+        wait_for_technique(recorder, publisher, "the sad node to subscribe")
         frames = 150
         messages = [image_msg(stamp) for stamp in range(1, frames + 1)]
         for msg in messages:

@@ -35,8 +35,15 @@ class Feeder:
             Ballot, "/vpr/ballots", QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
 
     def wait_for_voter(self, count: int = 1) -> None:
-        self.recorder.wait_for(lambda: self.publisher.get_subscription_count() >= count, 180, "the voter")
-        time.sleep(0.3)
+        """Until `count` voters are matched both ways: this publisher's ballots reach them (its matched
+        readers) and their decisions reach the recorder (each voter's `match_subscribers`)."""
+        def listening() -> int:
+            last = {s.name: dict((v.key, v.value) for v in s.values) for a in self.recorder.get("/diagnostics")
+                    for s in a.status if s.name.endswith(": decisions")}
+            return sum(int(v.get("match_subscribers", 0)) >= 1 for v in last.values())
+
+        self.recorder.wait_for(lambda: self.publisher.get_subscription_count() >= count and listening() >= count, 180,
+                               "the voter")
 
     def ballot(self, stamp_ns: int, technique: str, ids=(1, 2, 3), reference_set="corridor/ref",
                reference_count=111) -> None:
