@@ -231,6 +231,42 @@ def test_vpr_launch_waits_for_the_voter_to_subscribe_before_it_plays(in_domain):
         context.try_shutdown()
 
 
+@pytest.mark.ros
+def test_vpr_launch_plays_once_every_technique_reports_its_ballots_matched(in_domain):
+    """Seen in the graph is not matched: vpr-launch waits for each technique's `ballot_subscribers` too."""
+    import threading
+
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    technique = corridor(namespace="/robot9").techniques[0]
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    fake = rclpy.create_node(technique.name, namespace=technique.namespace, context=context)
+    publisher = fake.create_publisher(DiagnosticArray, "/diagnostics", 10)
+    readers = {"n": "0"}
+    running = True
+
+    def report() -> None:  # as a technique node does, at 5 Hz here
+        while running:
+            status = DiagnosticStatus(name=f"{technique.full_name}: technique sad",
+                                      values=[KeyValue(key="ballot_subscribers", value=readers["n"])])
+            publisher.publish(DiagnosticArray(status=[status]))
+            time.sleep(0.2)
+
+    thread = threading.Thread(target=report, daemon=True)
+    thread.start()
+    try:
+        assert launcher.unmatched_techniques([technique], 1.5, lambda: True) == [technique.full_name]
+        readers["n"] = "1"
+        assert launcher.unmatched_techniques([technique], 30, lambda: True) == []
+    finally:
+        running = False
+        thread.join()
+        fake.destroy_node()
+        context.try_shutdown()
+
+
 # Front end 2: ensemble.launch.py, with stand-ins for launch / launch_ros of the same signatures
 
 

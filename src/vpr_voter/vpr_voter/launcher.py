@@ -1,7 +1,8 @@
 """`vpr-launch CONFIG.yaml`: start the graph a config describes (vpr_voter.graph) as separate processes.
 
 With the default player (vpr-play) it starts the player once the voter takes ballots (its map read,
-its rules compiled), the player waits until every technique subscribes to the image topic and plays
+its rules compiled) and every technique's ballot writer has matched a reader (its /diagnostics'
+`ballot_subscribers`), the player waits until every technique subscribes to the image topic and plays
 the bag, then vpr-launch waits `drain` seconds for the last decisions and stops every process with
 SIGINT (SIGKILL after `stop_timeout`). With `--player ros2bag` it starts the techniques (on the bag's
 compressed queries) and the voter, prints the `ros2 bag play` command that feeds them, and runs until
@@ -21,7 +22,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 from vpr_voter.graph import PLAYERS, Graph, GraphError, NodeSpec, build, load_config, with_overrides
 
@@ -97,6 +98,42 @@ def wait_for_subscription(node: NodeSpec, topic: str, timeout: float, alive: Cal
         context.try_shutdown()
 
 
+def unmatched_techniques(techniques: Sequence[NodeSpec], timeout: float, alive: Callable[[], bool]) -> list[str]:
+    """The techniques whose ballot writer has matched no reader (the voter) within `timeout` seconds
+    (while `alive()`), as each reports it on /diagnostics (`ballot_subscribers`); [] once all have. A
+    writer sends nothing to a reader it has not matched yet, and a reader seen in the graph may not be
+    matched: frames played before would reach the voter without those techniques' ballots."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    waiting = {t.full_name for t in techniques}
+
+    def on_diagnostics(msg) -> None:
+        for status in msg.status:
+            node, _, technique = status.name.partition(": technique ")
+            values = {v.key: v.value for v in status.values}
+            if technique and values.get("ballot_subscribers", "0").isdigit() and int(values["ballot_subscribers"]) >= 1:
+                waiting.discard(node)
+
+    context = rclpy.Context()
+    rclpy.init(args=[], context=context, signal_handler_options=SignalHandlerOptions.NO)  # keep vpr-launch's Ctrl-C
+    probe = rclpy.create_node("vpr_launch_diagnostics", context=context, start_parameter_services=False)
+    probe.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(probe)
+    try:
+        deadline = time.monotonic() + timeout
+        while waiting and time.monotonic() < deadline and alive():
+            executor.spin_once(timeout_sec=0.1)
+        return sorted(waiting)
+    finally:
+        executor.shutdown()
+        probe.destroy_node()
+        context.try_shutdown()
+
+
 def graph_from_args(argv: list[str] | None) -> Graph:
     parser = argparse.ArgumentParser(prog="vpr-launch", description=__doc__.splitlines()[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
@@ -139,6 +176,11 @@ def main(argv: list[str] | None = None) -> int:
             if not wait_for_subscription(graph.voter, graph.ballot_topic, graph.start_timeout, alive) and alive():
                 print(f"vpr-launch: {graph.voter.full_name} has not subscribed to {graph.ballot_topic} after "
                       f"{graph.start_timeout:g} s; playing anyway", file=sys.stderr, flush=True)
+            elif alive():
+                unmatched = unmatched_techniques(graph.techniques, graph.start_timeout, alive)
+                if unmatched and alive():
+                    print(f"vpr-launch: the ballots of {', '.join(unmatched)} reach no reader after "
+                          f"{graph.start_timeout:g} s; playing anyway", file=sys.stderr, flush=True)
             if alive():
                 player = subprocess.Popen(command(graph.player), start_new_session=True)
                 children.append(player)
