@@ -138,6 +138,34 @@ def random_batch(rng, frames, voters, k, pool):
     return ids, scores
 
 
+@pytest.mark.parametrize("rule", ["plurality", "borda", "irv"])
+@pytest.mark.parametrize("k", [5, 12])  # ~40 candidates a frame, and ~90 (beyond the insertion sort's 64)
+def test_rankings_order_every_candidate_by_score_then_the_tie_break_chain(rule, k):
+    """The ranking, computed here from the rule's scores: score descending, then (for "total,id") the
+    weighted sum of the ballots' min-max normalised scores descending, then the lowest id."""
+    rng = np.random.default_rng(k)
+    weights = np.array([1.0, 2.0, 0.5, 1.0, 1.5, 1.0, 1.0, 0.7])
+    ids, scores = random_batch(rng, scaled(40), 8, k, 120)
+    scores = np.round(scores, 1)  # equal scores within a ballot, so that totals tie too
+    for tie_break in ("total,id", "id"):
+        batch = vote_batch(rule, ids, scores, weights=weights, tie_break=tie_break)
+        for f in range(len(ids)):
+            total = {}
+            for i in range(8):
+                n = int((ids[f, i] >= 0).sum())
+                if n:
+                    lo, hi = scores[f, i, :n].min(), scores[f, i, :n].max()
+                    for j in range(n):
+                        norm = (scores[f, i, j] - lo) / (hi - lo) if hi > lo else 1.0
+                        total[int(ids[f, i, j])] = total.get(int(ids[f, i, j]), 0.0) + weights[i] * norm
+            result = batch.frame(f)
+            assert sorted(result.ranking.tolist()) == sorted(total)
+            score = dict(zip(result.ranking.tolist(), result.scores.tolist()))
+            tie = (lambda c: -round(total[c], 9)) if tie_break == "total,id" else (lambda c: 0.0)
+            expected = sorted(total, key=lambda c: (-score[c], tie(c), c))
+            assert result.ranking.tolist() == expected
+
+
 @pytest.mark.parametrize("rule", rule_names())
 def test_batch_equals_single_frame(rule):
     rng = np.random.default_rng(sum(map(ord, rule)))
@@ -361,6 +389,40 @@ def test_margins_equal_their_definition():
                         n_ab += w * (pa < pb)
                         n_ba += w * (pb < pa)
                     assert m[a, b] == pytest.approx(n_ab - n_ba, abs=1e-9)
+
+
+def test_coombs_last_places_equal_their_definition():
+    """Coombs' last places among the standing candidates S, counted here ballot by ballot as the
+    rule defines them: a ballot ranking every standing candidate gives its weight to its lowest;
+    one ranking k of them, 0 < k < |S|, splits its weight evenly among the |S| - k it leaves
+    unranked; one ranking none gives nothing."""
+    from vpr_voter.profile import prepare_frame
+    from vpr_voter.rules.runoff import _last_places
+
+    rng = np.random.default_rng(29)
+    for weights in ([2.0, 0.0, 1.0, 3.0, 1.0], [0.3, 1.7, 0.9, 1.0, 0.25]):
+        ids, scores = random_batch(rng, scaled(30), 5, 4, 9)
+        for f in range(len(ids)):
+            lengths = (ids[f] >= 0).sum(axis=1)
+            frame, candidates = prepare_frame(ids[f], scores[f], lengths, np.array(weights), 1)
+            for _ in range(3):
+                active = rng.random(frame.candidates) < 0.6
+                if active.sum() < 2:  # coombs counts last places while two or more stand
+                    continue
+                standing = np.flatnonzero(active)
+                last = np.full(frame.candidates, np.nan)
+                _last_places(frame, active, standing, last)
+                expected = np.zeros(frame.candidates)
+                for i, w in enumerate(weights):
+                    ranked = [frame.labels[i, j] for j in range(frame.lengths[i]) if active[frame.labels[i, j]]]
+                    if len(ranked) == len(standing) and ranked:
+                        expected[ranked[-1]] += w
+                    elif ranked:
+                        for c in standing:
+                            if c not in ranked:
+                                expected[c] += w / (len(standing) - len(ranked))
+                assert last[standing] == pytest.approx(expected[standing], abs=1e-9)
+                assert not last[~active].any()
 
 
 @pytest.mark.parametrize("rule", ["plurality", "condorcet", "irv", "kemeny"])

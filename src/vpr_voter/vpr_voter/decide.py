@@ -26,15 +26,32 @@ from vpr_voter.result import NO_DECISION
 
 WINNER, CONFIDENCE, CANDIDATES, REFUSED, PROBLEM, VOTER = range(6)
 INFO = 6
+INSERTION_SORT_MAX = 64  # up to this many candidates the ranking sorts by insertion, beyond by merge sort
 
 
 @inline_kernel
-def rank(key, in_order):
-    """Labels best first: by key descending, equal keys in tie-break order (`in_order`)."""
-    descending = np.empty(len(key))
-    for place in range(len(key)):
-        descending[place] = -key[in_order[place]]
-    return in_order[np.argsort(descending, kind="mergesort")]
+def rank(key, tie):
+    """Labels best first: by key descending, equal keys in tie-break order (`tie` ascending, then
+    the label). By insertion for up to INSERTION_SORT_MAX candidates (a frame of 8 x 10 ids has
+    ~60), with the keys moved beside the labels: here that costs less than one of numba's argsorts,
+    and this order needs two; by two stable merge sorts beyond."""
+    n = len(key)
+    if n > INSERTION_SORT_MAX:
+        in_order = np.argsort(tie, kind="mergesort")
+        descending = np.empty(n)
+        for place in range(n):
+            descending[place] = -key[in_order[place]]
+        return in_order[np.argsort(descending, kind="mergesort")]
+    ranked = np.empty(n, np.int64)
+    keys = np.empty(n)
+    ties = np.empty(n)
+    for c in range(n):  # label c goes after every placed label it does not beat (all are lower labels)
+        j = c
+        while j > 0 and (key[c] > keys[j - 1] or (key[c] == keys[j - 1] and tie[c] < ties[j - 1])):
+            ranked[j], keys[j], ties[j] = ranked[j - 1], keys[j - 1], ties[j - 1]
+            j -= 1
+        ranked[j], keys[j], ties[j] = c, key[c], tie[c]
+    return ranked
 
 
 def _decide_frame(f, rule, ids, scores, lengths, weights, order, options, ranking, ranked_scores, info):
@@ -63,7 +80,7 @@ def _decide_frame(f, rule, ids, scores, lengths, weights, order, options, rankin
     key = np.empty(frame.candidates)
     for c in range(frame.candidates):
         key[c] = rounded(score[c])
-    ranked = rank(key, frame.in_order)
+    ranked = rank(key, frame.tie)
     for place in range(frame.candidates):
         ranking[f, place] = candidate_ids[ranked[place]]
         ranked_scores[f, place] = key[ranked[place]]

@@ -43,7 +43,7 @@ class Frame(NamedTuple):
     raw: np.ndarray  # (N, K) float64 scores (read only within each ballot's length)
     norm: np.ndarray  # (N, K) float64 scores min-max normalised per ballot (1 for equal scores), 0 past its end
     tie: np.ndarray  # (C,) float64 tie-break key: the lower key wins a tie, equal keys the lower label (id)
-    in_order: np.ndarray  # (C,) int64 the labels in tie-break order (by tie, then label)
+    every: np.ndarray  # (C,) int64 the labels 0..C-1 (the candidates a rule looks among)
     candidates: int  # C
     voting_weight: float  # W: the weight of the ballots that rank at least one id
     total_weight: float  # the weight of every voter, empty ballots included
@@ -211,10 +211,15 @@ def prepare_frame(ids, scores, lengths, weights, order):
         s += n
 
     tie = np.zeros(candidates)  # BY_ID: the lowest label, that is the lowest id
-    in_order = np.arange(candidates)
     if order == BY_TOTAL:  # the highest total first
         for c in range(candidates):
             tie[c] = -rounded(total[c])
-        in_order = np.argsort(tie, kind="mergesort")
-    frame = Frame(labels, cast, weights, scores, norm, tie, in_order, candidates, voting_weight, total_weight, whole)
+    frame = Frame(labels, cast, weights, scores, norm, tie, np.arange(candidates), candidates, voting_weight,
+                  total_weight, whole)
     return frame, candidate_ids
+
+
+@inline_kernel
+def in_tie_break_order(frame):
+    """The labels in tie-break order: by `Frame.tie`, equal keys by label."""
+    return np.argsort(frame.tie, kind="mergesort")

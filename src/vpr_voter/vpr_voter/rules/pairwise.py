@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from vpr_voter.compiled import inline_kernel, kernel
+from vpr_voter.profile import in_tie_break_order
 from vpr_voter.rules.counting import best, copeland_and_margin_sums, copeland_points, copeland_share, margins, support
 from vpr_voter.rules.positional import PAPER
 from vpr_voter.rules.registry import rule
@@ -26,7 +27,7 @@ def condorcet(frame, options):
     points, margin_sums = copeland_and_margin_sums(frame)
     scale = 4.0 * frame.candidates * max(frame.total_weight, 1.0) + 2.0
     score = points + margin_sums / scale
-    return score, copeland_share(points, best(score, frame.in_order, frame.tie)), False
+    return score, copeland_share(points, best(score, frame.every, frame.tie)), False
 
 
 @rule("copeland", confidence=COPELAND_SHARE, reference="Copeland 1951")
@@ -34,7 +35,7 @@ def condorcet(frame, options):
 def copeland(frame, options):
     """Most head-to-head wins: 1 per win, 0.5 per tie, 0 per loss."""
     points, _ = copeland_and_margin_sums(frame)
-    return points, copeland_share(points, best(points, frame.in_order, frame.tie)), False
+    return points, copeland_share(points, best(points, frame.every, frame.tie)), False
 
 
 @rule("schulze", confidence=COPELAND_SHARE, reference="Schulze, Soc. Choice Welf. 2011")
@@ -56,7 +57,7 @@ def schulze(frame, options):
         for b in range(c):
             if path[a, b] > path[b, a]:
                 score[a] += 1.0
-    return score, copeland_share(copeland_points(m), best(score, frame.in_order, frame.tie)), False
+    return score, copeland_share(copeland_points(m), best(score, frame.every, frame.tie)), False
 
 
 @rule("ranked_pairs", confidence=COPELAND_SHARE, reference="Tideman, Soc. Choice Welf. 1987; Zavist & Tideman 1989")
@@ -72,8 +73,9 @@ def ranked_pairs(frame, options):
     low = np.empty(c * (c - 1), np.int64)
     strength = np.empty(c * (c - 1))
     pairs = 0
-    for a in frame.in_order:
-        for b in frame.in_order:
+    in_order = in_tie_break_order(frame)
+    for a in in_order:
+        for b in in_order:
             if a != b and m[a, b] >= 0:
                 high[pairs], low[pairs], strength[pairs] = a, b, -m[a, b]
                 pairs += 1
@@ -97,7 +99,7 @@ def ranked_pairs(frame, options):
     for x in range(c):
         for y in range(c):
             score[x] += _reach(reaches, x, y)
-    return score, copeland_share(copeland_points(m), best(score, frame.in_order, frame.tie)), False
+    return score, copeland_share(copeland_points(m), best(score, frame.every, frame.tie)), False
 
 
 @inline_kernel
@@ -143,14 +145,15 @@ def kemeny(frame, options):
     score = np.zeros(c)
     component = _condensation(m)
     placed = 0
+    in_order = in_tie_break_order(frame)
     for k in range(component.max() + 1):
-        members = frame.in_order[component[frame.in_order] == k]  # in tie-break order
+        members = in_order[component[in_order] == k]  # in tie-break order
         if len(members) > KEMENY_MAX_CANDIDATES:
             return score, 0.0, True
         for x in _kemeny_order(n, members):
             score[x] = c - placed
             placed += 1
-    return score, copeland_share(copeland_points(m), best(score, frame.in_order, frame.tie)), False
+    return score, copeland_share(copeland_points(m), best(score, frame.every, frame.tie)), False
 
 
 @kernel

@@ -101,5 +101,5 @@ def bucklin(frame, options):
         support = support + place_sums(frame, place_points(frame, _at_place, depth - 1.0))
         if rounded(support.max()) > majority:
             break
-    winner = best(support, frame.in_order, frame.tie)
+    winner = best(support, frame.every, frame.tie)
     return support, ratio(support[winner], frame.voting_weight), False

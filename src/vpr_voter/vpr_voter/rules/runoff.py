@@ -53,10 +53,10 @@ def contingent(frame, options):
     counts = np.empty(frame.candidates)
     continuing = first_preferences(frame, np.ones(frame.candidates, np.bool_), counts)
     score = counts / (continuing + 1.0)
-    leader = best(counts, frame.in_order, frame.tie)
+    leader = best(counts, frame.every, frame.tie)
     if rounded(counts[leader]) > rounded(continuing / 2):
         return score, ratio(counts[leader], continuing), False
-    second = best(counts, frame.in_order[frame.in_order != leader], frame.tie)
+    second = best(counts, frame.every[frame.every != leader], frame.tie)
     finalists = np.array([leader, second]) if second >= 0 else np.array([leader])
     standing = np.zeros(frame.candidates, np.bool_)
     standing[finalists] = True
@@ -119,7 +119,6 @@ def coombs(frame, options):
     out = np.zeros(frame.candidates, np.bool_)
     counts = np.empty(frame.candidates)
     last = np.empty(frame.candidates)
-    ranked = np.zeros(frame.candidates, np.bool_)
     round_no = 0
     while len(standing):
         round_no += 1
@@ -128,37 +127,37 @@ def coombs(frame, options):
         if rounded(lead) > rounded(continuing / 2) or len(standing) == 1:
             _finish(score, standing, counts, continuing, round_no)
             return score, ratio(lead, continuing), False
-        _last_places(frame, active, standing, ranked, last)
+        _last_places(frame, active, standing, last)
         out[most_then_last(last, standing, frame.tie)] = True
         standing = _eliminate(score, active, standing, out, round_no)
     return score, 0.0, False
 
 
 @inline_kernel
-def _last_places(frame, active, standing, ranked, last):
+def _last_places(frame, active, standing, last):
     """Fill last (C,) with the weight of the ballots that place each standing candidate last (see
-    `coombs`); `ranked` is an all-False (C,) workspace, left so."""
-    whole = np.zeros(len(last))  # from ballots ranking every standing candidate
-    split = np.zeros(len(last))  # from ballots leaving some unranked
+    `coombs`). A ballot ranking k of the S standing candidates, 0 < k < S, gives w / (S - k) to
+    every standing candidate less the k it ranks."""
+    last[:] = 0.0
+    to_every = 0.0  # the shares of the ballots that leave some standing candidates unranked
     for i in range(len(frame.lengths)):
         lowest = -1
         count = 0
         for j in range(frame.lengths[i]):
             c = frame.labels[i, j]
             if active[c]:
-                ranked[c] = True
                 lowest = c
                 count += 1
         if count == len(standing):
-            whole[lowest] += frame.weights[i]
+            last[lowest] += frame.weights[i]
         elif count:
             share = frame.weights[i] / (len(standing) - count)
-            for c in standing:
-                if not ranked[c]:
-                    split[c] += share
-        for j in range(frame.lengths[i]):
-            ranked[frame.labels[i, j]] = False
-    last[:] = whole + split
+            to_every += share
+            for j in range(frame.lengths[i]):
+                if active[frame.labels[i, j]]:
+                    last[frame.labels[i, j]] -= share
+    for c in standing:
+        last[c] += to_every
 
 
 @inline_kernel
