@@ -101,6 +101,19 @@ def best_seconds(fn, repeat: int = 7) -> float:
     return best
 
 
+def single_frame_median_us(rule: str, frames: list) -> float:
+    """The single-frame API's median microseconds per call over the frames' ballots (three passes,
+    after one call)."""
+    vote(rule, frames[0])
+    times = []
+    for _ in range(3):
+        for ballots in frames:
+            start = time.perf_counter()
+            vote(rule, ballots)
+            times.append(time.perf_counter() - start)
+    return float(np.median(times)) * 1e6
+
+
 def compile_seconds(rules: list[str]) -> tuple[float, float]:
     """warm_up(rules) in a fresh process with an empty numba cache (cold), then again (warm)."""
     code = ("import sys, time; start = time.perf_counter(); from vpr_voter.voting import warm_up; "
@@ -151,14 +164,7 @@ def main() -> None:
             frames = [[(ids[f, i], scores[f, i]) for i in range(VOTERS)] for f in range(len(ids))]
             candidates = np.mean([len(np.unique(ids[f])) for f in range(len(ids))])
             one_core()
-            vote(rule, frames[0])
-            times = []
-            for _ in range(3):
-                for b in frames:
-                    start = time.perf_counter()
-                    vote(rule, b)
-                    times.append(time.perf_counter() - start)
-            single = float(np.median(times)) * 1e6
+            single = single_frame_median_us(rule, frames)
             serial = len(ids) / best_seconds(lambda: vote_batch(rule, ids, scores, parallel=False))
             every_core(cores)
             parallel = len(ids) / best_seconds(lambda: vote_batch(rule, ids, scores))

@@ -18,7 +18,6 @@ import os
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
@@ -27,10 +26,8 @@ PACKAGES = ("src/vpr_voter", "src/vpr_msgs_py")
 
 def measure(rules: list[str], frames: int) -> dict[str, tuple[float, float]]:
     """{rule: (single-frame median us, batch us per frame)} for the vpr_voter on sys.path."""
-    import numpy as np
-
-    from bench_rules import VOTERS, best_seconds, one_core, random_profiles
-    from vpr_voter.voting import vote, vote_batch, warm_up
+    from bench_rules import VOTERS, best_seconds, one_core, random_profiles, single_frame_median_us
+    from vpr_voter.voting import vote_batch, warm_up
 
     warm_up(rules)
     one_core()
@@ -38,15 +35,8 @@ def measure(rules: list[str], frames: int) -> dict[str, tuple[float, float]]:
     ballots = [[(ids[f, i], scores[f, i]) for i in range(VOTERS)] for f in range(frames)]
     out = {}
     for rule in rules:
-        vote(rule, ballots[0])
-        times = []
-        for _ in range(3):
-            for b in ballots:
-                start = time.perf_counter()
-                vote(rule, b)
-                times.append(time.perf_counter() - start)
         batch = best_seconds(lambda: vote_batch(rule, ids, scores, parallel=False)) / frames
-        out[rule] = (float(np.median(times)) * 1e6, batch * 1e6)
+        out[rule] = (single_frame_median_us(rule, ballots), batch * 1e6)
     return out
 
 

@@ -366,29 +366,36 @@ def test_batch_refusals_are_flagged_and_decided_by_the_fallback_rule():
     assert both.frame(1).ranking.tolist() == alone.frame(1).ranking.tolist()
 
 
-def test_margins_equal_their_definition():
-    """M[a, b] = N[a, b] - N[b, a], N[a, b] the weight of the voters ranking a above b (ranked
-    above unranked), counted here voter by voter, for whole and real weights."""
+def prepared_frames(rng):
+    """(weights, ids, f, lengths, Frame, candidate ids) of random 5-voter frames of up to 4 ids from 9,
+    for whole weights (one of them 0) and real ones."""
     from vpr_voter.profile import prepare_frame
-    from vpr_voter.rules.counting import margins
 
-    rng = np.random.default_rng(23)
     for weights in ([2.0, 0.0, 1.0, 3.0, 1.0], [0.3, 1.7, 0.9, 1.0, 0.25]):
         ids, scores = random_batch(rng, scaled(30), 5, 4, 9)
         for f in range(len(ids)):
             lengths = (ids[f] >= 0).sum(axis=1)
             frame, candidates = prepare_frame(ids[f], scores[f], lengths, np.array(weights), 1)
-            m = margins(frame)
-            for a in range(len(candidates)):
-                for b in range(len(candidates)):
-                    n_ab = n_ba = 0.0
-                    for i, w in enumerate(weights):
-                        ballot = ids[f, i, :lengths[i]].tolist() if w > 0 else []
-                        place = {c: j for j, c in enumerate(ballot)}
-                        pa, pb = place.get(candidates[a], 99), place.get(candidates[b], 99)
-                        n_ab += w * (pa < pb)
-                        n_ba += w * (pb < pa)
-                    assert m[a, b] == pytest.approx(n_ab - n_ba, abs=1e-9)
+            yield weights, ids, f, lengths, frame, candidates
+
+
+def test_margins_equal_their_definition():
+    """M[a, b] = N[a, b] - N[b, a], N[a, b] the weight of the voters ranking a above b (ranked
+    above unranked), counted here voter by voter, for whole and real weights."""
+    from vpr_voter.rules.counting import margins
+
+    for weights, ids, f, lengths, frame, candidates in prepared_frames(np.random.default_rng(23)):
+        m = margins(frame)
+        for a in range(len(candidates)):
+            for b in range(len(candidates)):
+                n_ab = n_ba = 0.0
+                for i, w in enumerate(weights):
+                    ballot = ids[f, i, :lengths[i]].tolist() if w > 0 else []
+                    place = {c: j for j, c in enumerate(ballot)}
+                    pa, pb = place.get(candidates[a], 99), place.get(candidates[b], 99)
+                    n_ab += w * (pa < pb)
+                    n_ba += w * (pb < pa)
+                assert m[a, b] == pytest.approx(n_ab - n_ba, abs=1e-9)
 
 
 def test_coombs_last_places_equal_their_definition():
@@ -396,33 +403,28 @@ def test_coombs_last_places_equal_their_definition():
     rule defines them: a ballot ranking every standing candidate gives its weight to its lowest;
     one ranking k of them, 0 < k < |S|, splits its weight evenly among the |S| - k it leaves
     unranked; one ranking none gives nothing."""
-    from vpr_voter.profile import prepare_frame
     from vpr_voter.rules.runoff import _last_places
 
     rng = np.random.default_rng(29)
-    for weights in ([2.0, 0.0, 1.0, 3.0, 1.0], [0.3, 1.7, 0.9, 1.0, 0.25]):
-        ids, scores = random_batch(rng, scaled(30), 5, 4, 9)
-        for f in range(len(ids)):
-            lengths = (ids[f] >= 0).sum(axis=1)
-            frame, candidates = prepare_frame(ids[f], scores[f], lengths, np.array(weights), 1)
-            for _ in range(3):
-                active = rng.random(frame.candidates) < 0.6
-                if active.sum() < 2:  # coombs counts last places while two or more stand
-                    continue
-                standing = np.flatnonzero(active)
-                last = np.full(frame.candidates, np.nan)
-                _last_places(frame, active, standing, last)
-                expected = np.zeros(frame.candidates)
-                for i, w in enumerate(weights):
-                    ranked = [frame.labels[i, j] for j in range(frame.lengths[i]) if active[frame.labels[i, j]]]
-                    if len(ranked) == len(standing) and ranked:
-                        expected[ranked[-1]] += w
-                    elif ranked:
-                        for c in standing:
-                            if c not in ranked:
-                                expected[c] += w / (len(standing) - len(ranked))
-                assert last[standing] == pytest.approx(expected[standing], abs=1e-9)
-                assert not last[~active].any()
+    for weights, ids, f, lengths, frame, candidates in prepared_frames(rng):
+        for _ in range(3):
+            active = rng.random(frame.candidates) < 0.6
+            if active.sum() < 2:  # coombs counts last places while two or more stand
+                continue
+            standing = np.flatnonzero(active)
+            last = np.full(frame.candidates, np.nan)
+            _last_places(frame, active, standing, last)
+            expected = np.zeros(frame.candidates)
+            for i, w in enumerate(weights):
+                ranked = [frame.labels[i, j] for j in range(frame.lengths[i]) if active[frame.labels[i, j]]]
+                if len(ranked) == len(standing) and ranked:
+                    expected[ranked[-1]] += w
+                elif ranked:
+                    for c in standing:
+                        if c not in ranked:
+                            expected[c] += w / (len(standing) - len(ranked))
+            assert last[standing] == pytest.approx(expected[standing], abs=1e-9)
+            assert not last[~active].any()
 
 
 @pytest.mark.parametrize("rule", ["plurality", "condorcet", "irv", "kemeny"])
