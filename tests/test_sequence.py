@@ -299,3 +299,19 @@ def test_evaluator_reports_the_stage_beside_the_frame_by_frame_rules(tmp_path):
     assert "## Sequence stage (path, L = 4" in summary and (out / "sequence-k5.png").exists()
     assert main([str(ballots), "--sequence", "path", "--velocity-min", "2", "--velocity-max", "1",
                  "--out", str(tmp_path / "bad"), "--quiet"]) != 0
+
+
+@pytest.mark.parametrize("stage, kernels", [("path", ("observations", "_path_frame")),
+                                            ("hmm", ("observations", "_hmm_frame", "_hmm_answer"))])
+def test_warm_up_compiles_the_live_stage_before_its_first_frame(stage, kernels):
+    """In a fresh process, `warm_up` leaves the live stage's kernels compiled (or loaded from the
+    cache), so that the voter's first frame does not wait for them; 'none' compiles nothing."""
+    import subprocess
+
+    code = ("from vpr_voter import sequence as s; "
+            f"seconds = s.warm_up(s.SequenceSettings({stage!r})); assert seconds > 0; "
+            "assert s.warm_up(s.SequenceSettings()) == 0; "
+            f"print([len(getattr(s, k).signatures) for k in {kernels!r}])")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert all(n >= 1 for n in eval(done.stdout.strip().splitlines()[-1]))

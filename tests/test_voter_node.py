@@ -247,6 +247,7 @@ def test_the_sequence_stage_runs_live_and_resets_on_its_service(graph, feeder):
 
     graph.voter("voter", voters=TECHNIQUES, timeout=1.0, sequence="path", sequence_length=3, reference_count=111)
     feeder.wait_for_voter()
+    assert "sequence path" in graph.log("voter")  # its kernels compiled at configure, not on the first frame
     for i in range(6):  # a route: frame i's best place is 10 + i
         for technique in TECHNIQUES:
             feeder.ballot(START + i * S // 10, technique, ids=(10 + i, 50 + i, 90))

@@ -51,6 +51,7 @@ NO_DECISION (-1) with confidence 0 and an empty ranking; the hmm always answers.
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -437,6 +438,17 @@ class SequenceStage:
         if not len(r):
             return SequenceResult(NO_DECISION, 0.0, r, s)
         return SequenceResult(int(r[0]), float(s[0]), r, s)
+
+
+def warm_up(settings: SequenceSettings) -> float:
+    """Compile (or load from numba's cache) the live stage's kernels for `settings` on a scratch
+    stage, so that the first frame does not pay for it (with an empty cache the path's take ~7 s
+    here); the seconds it took, 0 for sequence 'none'."""
+    if not settings.enabled:
+        return 0.0
+    start = time.perf_counter()
+    SequenceStage(settings, places=2).update(np.array([0, 1]), np.array([1.0, 0.5]))
+    return time.perf_counter() - start
 
 
 def sequence_batch(settings: SequenceSettings, ids: np.ndarray, scores: np.ndarray, places: int = 0,

@@ -31,10 +31,12 @@ from vpr_msgs_py.managed_node import ManagedNode
 from vpr_msgs_py.node_main import NodeStartError, run_node
 from vpr_msgs_py.parameters import help_text
 from vpr_voter.latency import LatencyWindow
+from vpr_voter.sequence import warm_up as warm_up_sequence
 from vpr_voter.voter_core import VoterCore, record_line, sync_config, voting_settings
 from vpr_voter.voter_diagnostics import VoterDiagnostics
 from vpr_voter.voter_interface import VOTER_PARAMETERS
 from vpr_voter.voter_messages import place_match, pose_with_covariance
+from vpr_voter.voting import warm_up
 
 TICK_S = 0.01
 DIAGNOSTICS_S = 1.0
@@ -70,9 +72,10 @@ class VoterNode(ManagedNode):
                 poses = map_poses.poses
             values = self.effective(values)
             self.core = VoterCore(sync_config(values), voting_settings(values), poses)
-            from vpr_voter.voting import warm_up
-
             compiled = warm_up([values["rule"], values["fallback_rule"]])
+            stage = voting_settings(values).sequence
+            if stage.enabled:  # the stage's kernels too, here rather than on the first frame
+                compiled[f"sequence {stage.sequence}"] = warm_up_sequence(stage)
             self.record = open(values["record"], "a") if values["record"] else None
         except (NodeStartError, ValueError, OSError) as error:
             return self.fail_start(error)
@@ -87,8 +90,9 @@ class VoterNode(ManagedNode):
         self.reset_service = self.create_service(Trigger, "~/reset_sequence", self.on_reset_sequence)
         self.configured = True
         posed = f", poses of {sum(p is not None for p in poses)} references" if poses else ""
-        self.get_logger().info(f"configured: {values['rule']} (fallback {values['fallback_rule']}, compiled in "
-                               f"{sum(compiled.values()):.2f} s){posed}")
+        kernels = ", ".join(name for name in compiled if name.startswith("sequence"))
+        self.get_logger().info(f"configured: {values['rule']} (fallback {values['fallback_rule']}"
+                               f"{', ' + kernels if kernels else ''}, compiled in {sum(compiled.values()):.2f} s){posed}")
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -119,7 +123,9 @@ class VoterNode(ManagedNode):
     def parameters_applied(self) -> None:
         if self.core is not None:
             values = self.effective(self.values)
-            self.core.configure(sync_config(values), voting_settings(values))
+            settings = voting_settings(values)
+            warm_up_sequence(settings.sequence)  # a stage switched on at run time compiles now, not on a frame
+            self.core.configure(sync_config(values), settings)
 
     # --- frames ----------------------------------------------------------------------------------
     def on_ballot(self, msg: Ballot) -> None:
