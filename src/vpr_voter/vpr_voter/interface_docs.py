@@ -28,8 +28,9 @@ def section() -> str:
         BEGIN,
         "### Node `voter` (`ros2 run vpr_voter voter`, `vpr-voter`)",
         "",
-        "A managed node (`rclpy.lifecycle`): configure reads the map bag and compiles the rules, activate "
-        "subscribes; `autostart` (default true) does both at start.",
+        "A managed node (`rclpy.lifecycle`): configure reads the map bag and compiles the rules (and the "
+        "sequence stage's kernels when `sequence` is not none, so that the first frame does not wait for them), "
+        "activate subscribes; `autostart` (default true) does both at start.",
         "",
         topic_table(VOTER_TOPICS),
         "",
