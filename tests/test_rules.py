@@ -471,3 +471,19 @@ def test_warm_up_compiles_both_apis_and_times_each_rule():
     assert list(seconds) == ["borda", "irv"] and all(s >= 0 for s in seconds.values())
     with pytest.raises(VotingInputError, match="valid rules"):
         warm_up(["no-such-rule"])
+
+
+@pytest.mark.skipif(os.environ.get("NUMBA_DISABLE_JIT") == "1", reason="with NUMBA_DISABLE_JIT=1 nothing is compiled")
+def test_warm_up_for_the_live_voter_leaves_the_parallel_loop_out():
+    """In a fresh process: warm_up(parallel=False) prepares the serial loop only (the live voter's),
+    the default both loops."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from vpr_voter.rules import DRIVERS; from vpr_voter.voting import warm_up; "
+            "warm_up(['borda'], parallel=sys.argv[1] == 'both'); "
+            "print(len(DRIVERS.serial.signatures), len(DRIVERS.parallel.signatures))")
+    for loops, expected in (("serial", "1 0"), ("both", "1 1")):
+        done = subprocess.run([sys.executable, "-c", code, loops], capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, done.stderr
+        assert done.stdout.split("\n")[-2] == expected, (loops, done.stdout)

@@ -72,7 +72,7 @@ class VoterNode(ManagedNode):
                 poses = map_poses.poses
             values = self.effective(values)
             self.core = VoterCore(sync_config(values), voting_settings(values), poses)
-            compiled = warm_up([values["rule"], values["fallback_rule"]])
+            compiled = warm_up([values["rule"], values["fallback_rule"]], parallel=False)  # it decides frame by frame
             stage = voting_settings(values).sequence
             if stage.enabled:  # the stage's kernels too, here rather than on the first frame
                 compiled[f"sequence {stage.sequence}"] = warm_up_sequence(stage)

@@ -125,9 +125,11 @@ def vote_batch(
     return result
 
 
-def warm_up(rules: Iterable[str]) -> dict[str, float]:
+def warm_up(rules: Iterable[str], parallel: bool = True) -> dict[str, float]:
     """Compile (or load from numba's cache) the kernels of `rules` for both APIs, so that the first
-    frame does not pay for it; the seconds each rule took."""
+    frame does not pay for it; the seconds each rule took. `parallel=False` leaves out the batch
+    API's loop over every core (a third of the first compile), which the live voter, deciding one
+    frame at a time, never runs."""
     ids, scores = np.array([[[0, 1], [1, PAD]]]), np.array([[[1.0, 0.5], [0.7, 0.0]]])
     ballots = [(ids[0, 0], scores[0, 0]), (ids[0, 1, :1], scores[0, 1, :1])]
     seconds = {}
@@ -135,7 +137,8 @@ def warm_up(rules: Iterable[str]) -> dict[str, float]:
         start = time.perf_counter()
         vote(name, ballots)
         vote_batch(name, ids, scores, parallel=False)
-        vote_batch(name, ids, scores)
+        if parallel:
+            vote_batch(name, ids, scores)
         seconds[name] = time.perf_counter() - start
     return seconds
 
