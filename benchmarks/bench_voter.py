@@ -5,8 +5,11 @@ subscribe to the (reliable) player with image_qos:=reliable, as the launch files
 Prints: frames played, ballots expected and received by the voter (lost = the difference), PlaceMatches,
 decision latency from the arrival of a frame's first ballot to the PlaceMatch publish (p50, p99, max,
 measured inside the voter), and the voter's CPU and resident memory (first and last 10 s of the run).
+With --sequence path|hmm the voter runs the sequence stage too (over the ballots' K = 20 ids,
+--sequence-length L, default 20), and the run prints the time the stage added to each frame (p50,
+p99, max, measured inside the voter; issue 13's target: < 1 ms at K = 20, L = 20).
 
-    python benchmarks/bench_voter.py [--rate 30] [--duration 60]
+    python benchmarks/bench_voter.py [--rate 30] [--duration 60] [--sequence path --sequence-length 20]
 """
 from __future__ import annotations
 
@@ -33,7 +36,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rate", type=float, default=30.0)
     parser.add_argument("--duration", type=float, default=60.0)
+    parser.add_argument("--sequence", choices=("none", "path", "hmm"), default="none")
+    parser.add_argument("--sequence-length", type=int, default=20)
     args = parser.parse_args()
+    voter_params = dict(VOTER_PARAMS, sequence=args.sequence, sequence_length=args.sequence_length)
     env = dict(os.environ, ROS_DOMAIN_ID=os.environ.get("ROS_DOMAIN_ID", "88"), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                PYTHONUNBUFFERED="1")
     logs = Path(tempfile.mkdtemp(prefix="bench_voter."))
@@ -42,7 +48,7 @@ def main() -> None:
     try:
         for name in EIGHT:
             graph.start(name, node_argv(TECHNIQUE_MODULE, dict(TECHNIQUE_PARAMS, label=name), {"__node": name.lower()}), env)
-        voter = graph.start("voter", node_argv(VOTER_MODULE, VOTER_PARAMS), env)
+        voter = graph.start("voter", node_argv(VOTER_MODULE, voter_params), env)
         graph.start("monitor", monitor_argv(logs / "monitor.jsonl", matches=MATCH_TOPIC, diagnostics=DIAGNOSTICS_TOPIC), env)
         player = graph.start("player", [sys.executable, "-m", PLAYER_MODULE, str(IMAGES_BAG), "--rate", str(args.rate),
                                         "--loop", "--duration", str(args.duration), "--wait-for", "8"], env)
@@ -68,6 +74,11 @@ def main() -> None:
     print(f"PlaceMatch published     {matches}   decided {v.get('decided')}   dropped {v.get('dropped')}")
     print(f"decision latency (first ballot -> publish): p50 {v.get('latency_p50_ms')} ms, p99 {v.get('latency_p99_ms')} ms, "
           f"max {v.get('latency_max_ms')} ms over {v.get('latency_samples')} complete frames")
+    if args.sequence != "none":
+        print(f"sequence stage {args.sequence} (K = {TECHNIQUE_PARAMS['top_k']}"
+              f"{f', L = {args.sequence_length}' if args.sequence == 'path' else ''}), time added a frame: "
+              f"p50 {v.get('sequence_stage_p50_ms')} ms, p99 {v.get('sequence_stage_p99_ms')} ms, "
+              f"max {v.get('sequence_stage_max_ms')} ms over {v.get('sequence_stage_samples')} frames")
     print(f"voter CPU: first 10 s {cpu_percent(first):.1f}%, last 10 s {cpu_percent(last):.1f}% of one core")
     print(f"voter RSS: start {samples[0][2]:.1f} MiB, after 10 s {first[-1][2]:.1f} MiB, end {samples[-1][2]:.1f} MiB")
     every = [s[2] for s in samples if round(s[0] - samples[0][0]) % 10 == 0]

@@ -137,3 +137,24 @@ def test_a_calibration_turns_the_confidence_into_a_probability(tmp_path):
     assert outcome.confidence == pytest.approx(1 / (1 + np.exp(-(4.0 * 1.0 - 2.0))))
     with pytest.raises(ValueError, match="has no calibration for rule borda"):
         voting_settings({**DEFAULTS, "rule": "borda", "calibration": str(path)})
+
+
+def test_the_time_the_sequence_stage_adds_is_measured_per_frame_and_reported_on_diagnostics():
+    from vpr_voter.sequence import SequenceSettings
+
+    settings = VotingSettings(rule="borda", sequence=SequenceSettings("path", 20))
+    core = VoterCore(SyncConfig(voters=("hog", "sad"), reference_count=100), VotingSettings(rule="borda"))
+    diagnostics = VoterDiagnostics("/voter")
+    empty = LatencyWindow(10)
+    core.add(ballot(1, "hog", [3, 4]), 0.0)
+    core.add(ballot(1, "sad", [3, 5]), 0.0)
+    assert core.sequence_seconds.count == 0  # no stage: nothing added, nothing measured
+    assert dict(diagnostics.statuses(core, "borda", empty, empty)[-1].values)["sequence_stage_p50_ms"] == "n/a"
+    core.configure(core.sync.config, settings)
+    for stamp in range(2, 7):
+        core.add(ballot(stamp, "hog", [stamp + 2, stamp + 3]), float(stamp))
+        core.add(ballot(stamp, "sad", [stamp + 2, stamp + 4]), float(stamp))
+    assert core.sequence_seconds.count == 5  # one sample for each frame the stage ran on
+    values = dict(diagnostics.statuses(core, "borda", empty, empty)[-1].values)
+    assert values["sequence_stage_samples"] == "5"
+    assert 0.0 < float(values["sequence_stage_p50_ms"]) <= float(values["sequence_stage_max_ms"])

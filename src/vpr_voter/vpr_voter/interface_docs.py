@@ -40,7 +40,9 @@ def section() -> str:
         f"(`<node>: decisions`): {frame_counts}, `pending`, `rule`, `reference_set`, `reference_count`, "
         "`pose_suppressed`, `match_subscribers` (readers matched to its match writer), and the latency from a frame's first ballot to its publish (`latency_p50_ms`, "
         "`latency_p99_ms`, `latency_max_ms`, `latency_samples` over complete frames, the same with "
-        "`timed_out_` for frames decided at their timeout; `n/a` without samples). A status is WARN while one of "
+        "`timed_out_` for frames decided at their timeout; `n/a` without samples), and the time the sequence stage "
+        "added to each frame it ran on (`sequence_stage_p50_ms`, `sequence_stage_p99_ms`, `sequence_stage_max_ms`, "
+        "`sequence_stage_samples`). A status is WARN while one of "
         "its problem counters grew since the previous report (1 Hz).",
         "",
         "### Node `technique` (`ros2 run vpr_technique_nodes technique`, `vpr-technique`)",

@@ -15,6 +15,7 @@ The voter node is a thin shell around `VoterCore`: it turns messages into `Ballo
 from __future__ import annotations
 
 import json
+import time
 from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
@@ -23,6 +24,7 @@ import numpy as np
 
 from vpr_msgs_py.ballot import BallotData
 from vpr_voter.calibration import Calibration, frame_evidence, load_calibration
+from vpr_voter.latency import LatencyWindow
 from vpr_voter.result import NO_DECISION, VoteResult
 from vpr_voter.sequence import SequenceResult, SequenceSettings, SequenceStage
 from vpr_voter.synchroniser import NS_PER_S, Decision, SyncConfig, Synchroniser
@@ -93,7 +95,9 @@ def voting_settings(values: Mapping[str, Any]) -> VotingSettings:
 class VoterCore:
     """Ballots in, outcomes out. `counts` holds fallback (frames decided by the fallback rule),
     refused (frames neither rule decided), pose_suppressed (confidence below min_confidence) and
-    sequence_resets."""
+    sequence_resets. `sequence_seconds` holds the time the sequence stage added to each frame it ran
+    on (its update, and its creation on the first frame after a switch), measured on this process's
+    clock (time.perf_counter)."""
 
     def __init__(self, config: SyncConfig, settings: VotingSettings, poses: Sequence[Pose | None] | None = None):
         self.sync = Synchroniser(config)
@@ -102,6 +106,7 @@ class VoterCore:
         self.counts: Counter = Counter()
         self.stage: SequenceStage | None = None
         self._stream_resets = 0
+        self.sequence_seconds = LatencyWindow()
 
     def configure(self, config: SyncConfig, settings: VotingSettings) -> None:
         self.sync.configure(config)
@@ -145,7 +150,10 @@ class VoterCore:
                       fallback_rule=s.fallback_rule or None)
         if result.refused_rule:
             self.counts["fallback" if result.winner >= 0 else "refused"] += 1
+        started = time.perf_counter()
         sequence = self._sequence(result)
+        if sequence is not None:
+            self.sequence_seconds.add(time.perf_counter() - started)
         winner = sequence.winner if sequence is not None else int(result.winner)
         confidence = sequence.confidence if sequence is not None else float(result.confidence)
         if s.calibration is not None and winner >= 0:

@@ -3,7 +3,8 @@
 A status is WARN while something went wrong since the previous report (every counter below that grew),
 OK otherwise; its values always carry the totals since start. Latency is measured for every published
 frame from the arrival of its first ballot to the publish: complete frames and timed-out frames
-(which waited on purpose) are reported apart, and a statistic without samples reads "n/a".
+(which waited on purpose) are reported apart, and a statistic without samples reads "n/a". The
+sequence stage's own time a frame (`sequence_stage_*`) is reported beside them.
 Status names start with the node's fully qualified name, so two voters can be told apart.
 """
 from __future__ import annotations
@@ -69,6 +70,7 @@ class VoterDiagnostics:
                    ("reference_count", str(sync.reference_count)), ("pose_suppressed", str(core.counts["pose_suppressed"])),
                ("match_subscribers", str(match_subscribers))]
         values += latency_values("latency_", complete) + latency_values("timed_out_latency_", timed_out)
+        values += latency_values("sequence_stage_", core.sequence_seconds)
         out.append(Status(f"{self.node_name}: decisions", "WARN" if recent else "OK",
                           "; ".join(recent) if recent else f"rule {rule}", "voter", tuple(values)))
         return out
