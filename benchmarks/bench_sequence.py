@@ -25,8 +25,15 @@
 6. With --development: the measurements the stage's design was chosen on, on the development data
    only (Nordland frames 0-499, Corridor): observation variants of the path (dense prototypes over
    the same fused rankings) and the hmm's floor.
+7. With --limits: what holds the path at L = 10 on Nordland below 0.93 (a diagnosis, nothing is chosen
+   from it): the stage's wrong frames by kind; an upper bound for every path score that is monotone
+   in each frame's fused order (the share of frames where some wrong straight path's fused ranks are
+   at least as good as every true path's at each of its L frames and better at one: no monotone score
+   of the window can then prefer a true path); and the technique parameters beside VPR-Bench's (HOG on
+   64 px with 8 px cells, SAD on the frames' own 64 x 32), each technique alone and both, full-matrix
+   SeqSLAM and Borda + path at L = 10.
 
-    python benchmarks/bench_sequence.py [--skip-nordland] [--development]
+    python benchmarks/bench_sequence.py [--skip-nordland] [--development] [--limits]
 """
 from __future__ import annotations
 
@@ -150,7 +157,7 @@ PARTS = (("all frames", slice(0, None)), ("frames 0-499 (development)", DEVELOPM
          ("frames 500-999 (held out)", HELD_OUT))
 
 
-def nordland(development: bool) -> None:
+def nordland(development: bool, limits: bool = False) -> None:
     from vpr_technique_nodes import registry
     from vpr_technique_nodes.technique import top_k
 
@@ -215,6 +222,8 @@ def nordland(development: bool) -> None:
                      (SequenceSettings(), SequenceSettings("path", 10), SequenceSettings("hmm")))
     if development:
         development_nordland(ids, scores, truth, places)
+    if limits:
+        nordland_limits(ids, scores, truth, places, queries, references)
 
 
 def dense_observations(result, places: int, how: str = "minmax") -> np.ndarray:
@@ -241,6 +250,99 @@ def observation_variants(o: np.ndarray) -> dict[str, np.ndarray]:
             "local contrast R=10": local_contrast(o, 10), "minus local mean R=10": o - local_mean,
             "minus own mean, last 20 frames": np.maximum(o - recent, 0.0),
             "unlisted -0.5": np.where(listed, o, -0.5), "log(0.1 + o)": np.log(0.1 + o)}
+
+
+def fused_levels(result, places: int) -> np.ndarray:
+    """(F, places) each frame's fused order as levels: 0 for an unlisted place, then 1, 2, ... for the
+    listed scores from the lowest up (equal scores, equal levels)."""
+    levels = np.zeros((len(result.ranking), places))
+    for f, (ranked, s) in enumerate(zip(result.ranking, result.scores)):
+        keep = ranked >= 0
+        values = np.round(s[keep], 9)
+        levels[f, ranked[keep]] = 1 + np.searchsorted(np.unique(values), values)
+    return levels
+
+
+def dominated_frames(levels: np.ndarray, truth: list[set[int]], settings: SequenceSettings) -> np.ndarray:
+    """(F,) bool: at frame t some straight path (the settings' velocities, the last min(L, t + 1) frames,
+    inside the map) ending at a wrong place has levels >= those of every path ending at a correct place at
+    each frame and > at one of them (or no true path exists): every path score monotone in each frame's
+    levels then ranks a wrong place at least level with the best true one."""
+    frames, places = levels.shape
+    shifts = settings.shifts()
+    out = np.zeros(frames, bool)
+    for t in range(frames):
+        n = min(settings.sequence_length, t + 1)
+        back = t - np.arange(n)
+        paths, ends = [], []
+        for row in shifts:
+            along = np.arange(places)[:, None] - row[None, :n]
+            inside = (along >= 0).all(axis=1)
+            paths.append(levels[back[None, :], np.maximum(along, 0)][inside])
+            ends.append(np.arange(places)[inside])
+        paths, ends = np.vstack(paths), np.concatenate(ends)
+        true = np.isin(ends, list(truth[t]))
+        right, wrong = paths[true], paths[~true]
+        wrong = wrong[(wrong > 0).any(axis=1)]
+        if not len(right):
+            out[t] = True
+            continue
+        dominates = ((wrong[:, None, :] >= right[None]).all(axis=2) & (wrong[:, None, :] > right[None]).any(axis=2))
+        out[t] = bool(dominates.all(axis=1).any())
+    return out
+
+
+def nordland_limits(ids: np.ndarray, scores: np.ndarray, truth: list[set[int]], places: int,
+                    queries: list[np.ndarray], references: list[np.ndarray]) -> None:
+    from vpr_technique_nodes import registry
+    from vpr_technique_nodes.technique import top_k
+
+    settings = SequenceSettings("path", 10)
+    print("\nLimits of the path at L = 10 on Nordland (a diagnosis: nothing is chosen from it)")
+    result = vote_batch("borda", ids, scores)
+    stage = sequence_batch(settings, result.ranking, result.scores, places=places)
+    hits = correct_matches(stage.winners, truth)
+    levels = fused_levels(result, places)
+    kinds = {"absent": 0, "near": 0, "far": 0}
+    for t in np.flatnonzero(~hits):
+        window = range(max(0, t - 9), t + 1)
+        unlisted = sum(not any(levels[f, p] > 0 for p in truth[f]) for f in window)
+        if unlisted >= 0.8 * len(window):
+            kinds["absent"] += 1
+        elif min(abs(int(stage.winners[t]) - p) for p in truth[t]) <= 20:
+            kinds["near"] += 1
+        else:
+            kinds["far"] += 1
+    print(f"  Borda + path L = 10: {int((~hits).sum())} wrong frames of {len(hits)}: {kinds['absent']} with the true place "
+          f"unlisted in >= 80% of the window's fused rankings, {kinds['near']} with the winner within 20 places of the "
+          f"truth (an offset along the route), {kinds['far']} a far decoy")
+    for rule in ("borda", "plurality"):
+        lost = dominated_frames(fused_levels(vote_batch(rule, ids, scores), places), truth, settings)
+        print(f"  {rule}: a wrong path dominates every true one in {lost.mean():.3f} of the frames: no path score monotone "
+              f"in the fused order exceeds {1 - lost.mean():.3f} (frames 0-499 {1 - lost[DEVELOPMENT].mean():.3f}, "
+              f"500-999 {1 - lost[HELD_OUT].mean():.3f})")
+    variants = {"hog (VPR-Bench: 512 px, 16 px cells)": ("hog", {}), "hog 64 px, 8 px cells": ("hog", {"size": 64, "cell": 8}),
+                "sad (32 x 24, patch 8)": ("sad", {}), "sad 64 x 32, patch 8": ("sad", {"width": 64, "height": 32})}
+    matrices = {}
+    for label, (name, parameters) in variants.items():
+        technique = registry.create(name, **parameters)
+        technique.fit(references)
+        matrices[label] = (name, technique.similarity_matrix(queries))
+    print(f"  {'techniques':>62} {'top-1':>6} {'SeqSLAM L=10':>12} {'Borda+path L=10':>15}")
+    for label, (name, matrix) in matrices.items():
+        print(f"  {label:>62} {accuracy(np.argmax(matrix, axis=1), truth):6.3f} "
+              f"{accuracy(seqslam([matrix], settings), truth):12.3f}")
+    for hog in [k for k, v in matrices.items() if v[0] == "hog"]:
+        for sad in [k for k, v in matrices.items() if v[0] == "sad"]:
+            pair = [matrices[hog][1], matrices[sad][1]]
+            rankings = [[top_k(row, 20) for row in m] for m in pair]
+            pair_ids = np.stack([np.stack([r.ids.astype(np.int64) for r in rs]) for rs in rankings], axis=1)
+            pair_scores = np.stack([np.stack([r.scores.astype(np.float64) for r in rs]) for rs in rankings], axis=1)
+            fused = vote_batch("borda", pair_ids, pair_scores)
+            path = sequence_batch(settings, fused.ranking, fused.scores, places=places).winners
+            print(f"  {hog + ' + ' + sad:>62} {accuracy(fused.winners, truth):6.3f} "
+                  f"{accuracy(seqslam(pair, settings), truth):12.3f} {accuracy(path, truth):15.3f}")
+    print("  (top-1 of a pair: its Borda winner frame by frame)")
 
 
 def development_nordland(ids: np.ndarray, scores: np.ndarray, truth: list[set[int]], places: int) -> None:
@@ -396,11 +498,12 @@ def main() -> None:
     parser.add_argument("--skip-nordland", action="store_true", help="Corridor and the live cost only")
     parser.add_argument("--development", action="store_true",
                         help="also the development measurements the stage's defaults were chosen on")
+    parser.add_argument("--limits", action="store_true", help="also what limits the path at L = 10 on Nordland")
     args = parser.parse_args()
     warm_up(PAPER_RULES)
     if not args.skip_nordland:
         if NORDLAND.exists():
-            nordland(args.development)
+            nordland(args.development, args.limits)
         else:
             print(f"{NORDLAND} is missing: the Nordland figures are not measured")
     corridor(args.development)
