@@ -292,6 +292,51 @@ def dominated_frames(levels: np.ndarray, truth: list[set[int]], settings: Sequen
     return out
 
 
+RANKS = 41  # the rank-table path's observations: fused ranks 0..39, and one for "unlisted" (or ranked beyond)
+PERCEPTRON_EPOCHS = 5
+
+
+def rank_table_path(result, truth: list[set[int]], places: int, settings: SequenceSettings) -> tuple[float, float]:
+    """Accuracy on frames 0-499 and 500-999 of the path whose score is the mean of g(fused rank) along it,
+    with g fit to frames 0-499 (an averaged structured perceptron from g = 1 - rank / 40, unlisted 0: the
+    best true path's rank histogram against the winner's; a heuristic fit, not an optimum): whether an
+    observation learned per fused rank does better than the stage's min-max one, even in-sample."""
+    frames = len(result.ranking)
+    ranks = np.full((frames, places), RANKS - 1, np.int64)
+    for f, ranked in enumerate(result.ranking):
+        listed = ranked[ranked >= 0]
+        ranks[f, listed] = np.minimum(np.arange(len(listed)), RANKS - 2)
+    histograms, true = [], []
+    for t in range(frames):
+        n = min(settings.sequence_length, t + 1)
+        back = t - np.arange(n)
+        rows, ends = [], []
+        for shift in settings.shifts():
+            along = np.arange(places)[:, None] - shift[None, :n]
+            inside = (along >= 0).all(axis=1)
+            r = ranks[back[None, :], np.maximum(along, 0)][inside]
+            h = np.zeros((len(r), RANKS))
+            np.add.at(h, (np.repeat(np.arange(len(r)), n), r.ravel()), 1.0 / n)
+            rows.append(h)
+            ends.append(np.arange(places)[inside])
+        histograms.append(np.vstack(rows))
+        true.append(np.isin(np.concatenate(ends), list(truth[t])))
+    g = np.maximum(0.0, 1.0 - np.arange(RANKS) / (RANKS - 1))
+    g[-1] = 0.0
+    total, updates = np.zeros(RANKS), 0
+    for epoch in range(PERCEPTRON_EPOCHS):
+        for t in np.random.default_rng(epoch).permutation(np.arange(DEVELOPMENT.start, DEVELOPMENT.stop)):
+            score = histograms[t] @ g
+            guess = int(np.argmax(score))
+            if not true[t][guess] and true[t].any():
+                g = g + 0.1 * (histograms[t][int(np.argmax(np.where(true[t], score, -np.inf)))] - histograms[t][guess])
+            total += g
+            updates += 1
+    g = total / updates
+    correct = np.array([bool(true[t][int(np.argmax(histograms[t] @ g))]) for t in range(frames)])
+    return float(correct[DEVELOPMENT].mean()), float(correct[HELD_OUT].mean())
+
+
 def nordland_limits(ids: np.ndarray, scores: np.ndarray, truth: list[set[int]], places: int,
                     queries: list[np.ndarray], references: list[np.ndarray]) -> None:
     from vpr_technique_nodes import registry
@@ -321,6 +366,11 @@ def nordland_limits(ids: np.ndarray, scores: np.ndarray, truth: list[set[int]], 
         print(f"  {rule}: a wrong path dominates every true one in {lost.mean():.3f} of the frames: no path score monotone "
               f"in the fused order exceeds {1 - lost.mean():.3f} (frames 0-499 {1 - lost[DEVELOPMENT].mean():.3f}, "
               f"500-999 {1 - lost[HELD_OUT].mean():.3f})")
+    learned = rank_table_path(result, truth, places, settings)
+    print(f"  a learned observation per fused rank (0..{RANKS - 2} and unlisted; the path's mean of it, fit to frames "
+          f"0-499 themselves by an averaged perceptron, {PERCEPTRON_EPOCHS} epochs; not an optimum): frames "
+          f"0-499 {learned[0]:.3f} (in-sample), 500-999 {learned[1]:.3f}; the stage: {hits[DEVELOPMENT].mean():.3f} / "
+          f"{hits[HELD_OUT].mean():.3f}")
     variants = {"hog (VPR-Bench: 512 px, 16 px cells)": ("hog", {}), "hog 64 px, 8 px cells": ("hog", {"size": 64, "cell": 8}),
                 "sad (32 x 24, patch 8)": ("sad", {}), "sad 64 x 32, patch 8": ("sad", {"width": 64, "height": 32})}
     matrices = {}
