@@ -29,7 +29,8 @@
    from it): the stage's wrong frames by kind; an upper bound for every path score that is monotone
    in each frame's fused order (the share of frames where some wrong straight path's fused ranks are
    at least as good as every true path's at each of its L frames and better at one: no monotone score
-   of the window can then prefer a true path); and the technique parameters beside VPR-Bench's (HOG on
+   of the window can then prefer a true path); an observation learned per fused rank; the hmm held to
+   the last 10 frames; and the technique parameters beside VPR-Bench's (HOG on
    64 px with 8 px cells, SAD on the frames' own 64 x 32), each technique alone and both, full-matrix
    SeqSLAM and Borda + path at L = 10.
 
@@ -337,6 +338,29 @@ def rank_table_path(result, truth: list[set[int]], places: int, settings: Sequen
     return float(correct[DEVELOPMENT].mean()), float(correct[HELD_OUT].mean())
 
 
+def windowed_hmm(o: np.ndarray, settings: SequenceSettings, length: int) -> np.ndarray:
+    """(F,) winners of the hmm (the stage's predict and update over dense observations `o`) started
+    uniform at frame t - length + 1 for each frame t: the hmm without memory beyond a window."""
+    frames, places = o.shape
+    low, high = settings.hmm_steps()
+    winners = np.zeros(frames, np.int64)
+    for t in range(frames):
+        belief = np.full(places, 1.0 / places)
+        for f in range(max(0, t - length + 1), t + 1):
+            if f > max(0, t - length + 1):
+                moved = np.zeros(places)
+                for d in range(low, high + 1):
+                    if d >= 0:
+                        moved[d:] += belief[:places - d]
+                    else:
+                        moved[:d] += belief[-d:]
+                belief = moved / (high - low + 1)
+            belief = belief * (settings.hmm_floor + o[f])
+            belief /= belief.sum()
+        winners[t] = int(np.argmax(belief))
+    return winners
+
+
 def nordland_limits(ids: np.ndarray, scores: np.ndarray, truth: list[set[int]], places: int,
                     queries: list[np.ndarray], references: list[np.ndarray]) -> None:
     from vpr_technique_nodes import registry
@@ -371,6 +395,12 @@ def nordland_limits(ids: np.ndarray, scores: np.ndarray, truth: list[set[int]], 
           f"0-499 themselves by an averaged perceptron, {PERCEPTRON_EPOCHS} epochs; not an optimum): frames "
           f"0-499 {learned[0]:.3f} (in-sample), 500-999 {learned[1]:.3f}; the stage: {hits[DEVELOPMENT].mean():.3f} / "
           f"{hits[HELD_OUT].mean():.3f}")
+    for rule in ("borda", "plurality"):
+        fused = vote_batch(rule, ids, scores)
+        windowed = windowed_hmm(dense_observations(fused, places), SequenceSettings("hmm"), 10)
+        full = sequence_batch(SequenceSettings("hmm"), fused.ranking, fused.scores, places=places).winners
+        print(f"  {rule}: the hmm over the last 10 frames only (uniform 10 frames back) {accuracy(windowed, truth):.3f}, "
+              f"over the whole past {accuracy(full, truth):.3f}: its memory, not its window, makes the hmm's lead")
     variants = {"hog (VPR-Bench: 512 px, 16 px cells)": ("hog", {}), "hog 64 px, 8 px cells": ("hog", {"size": 64, "cell": 8}),
                 "sad (32 x 24, patch 8)": ("sad", {}), "sad 64 x 32, patch 8": ("sad", {"width": 64, "height": 32})}
     matrices = {}
