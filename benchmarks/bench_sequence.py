@@ -33,8 +33,10 @@
    the last 10 frames; and the technique parameters beside VPR-Bench's (HOG on
    64 px with 8 px cells, SAD on the frames' own 64 x 32), each technique alone and both, full-matrix
    SeqSLAM and Borda + path at L = 10.
+8. With --with-cohog: selection (as in 4) and calibration (as in 3) on Nordland over HOG, SAD and
+   CoHOG (candidates 50) top-20 ballots, 500 / 500 frames a split.
 
-    python benchmarks/bench_sequence.py [--skip-nordland] [--development] [--limits]
+    python benchmarks/bench_sequence.py [--skip-nordland] [--development] [--limits] [--with-cohog]
 """
 from __future__ import annotations
 
@@ -43,6 +45,7 @@ import os
 import time
 import warnings
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
@@ -158,7 +161,7 @@ PARTS = (("all frames", slice(0, None)), ("frames 0-499 (development)", DEVELOPM
          ("frames 500-999 (held out)", HELD_OUT))
 
 
-def nordland(development: bool, limits: bool = False) -> None:
+def nordland(development: bool, limits: bool = False, with_cohog: bool = False) -> None:
     from vpr_technique_nodes import registry
     from vpr_technique_nodes.technique import top_k
 
@@ -225,6 +228,8 @@ def nordland(development: bool, limits: bool = False) -> None:
         development_nordland(ids, scores, truth, places)
     if limits:
         nordland_limits(ids, scores, truth, places, queries, references)
+    if with_cohog:
+        nordland_three(ids, scores, truth, places, queries, references)
 
 
 def dense_observations(result, places: int, how: str = "minmax") -> np.ndarray:
@@ -361,6 +366,31 @@ def windowed_hmm(o: np.ndarray, settings: SequenceSettings, length: int) -> np.n
     return winners
 
 
+COHOG_CANDIDATES = 50  # CoHOG's pre-selection on Nordland (bench_cohog_candidates.py: 154 ms a query, not 1.4 s)
+
+
+def nordland_three(ids: np.ndarray, scores: np.ndarray, truth: list[set[int]], places: int,
+                   queries: list[np.ndarray], references: list[np.ndarray]) -> None:
+    """Selection and calibration on Nordland with a third technique, CoHOG (the issue's hog, sad and
+    cohog ballots): 500 / 500-frame splits, far less noisy than Corridor's 56 / 55."""
+    from vpr_technique_nodes import registry
+    from vpr_technique_nodes.technique import Query
+
+    start = time.perf_counter()
+    cohog = registry.create("cohog", candidates=COHOG_CANDIDATES)
+    cohog.fit(references)
+    rankings = [cohog.rank(Query(image), ids.shape[2]) for image in queries]
+    cohog_ids = np.stack([r.ids.astype(np.int64) for r in rankings])
+    cohog_scores = np.stack([r.scores.astype(np.float64) for r in rankings])
+    print(f"\nNordland cohog (candidates {COHOG_CANDIDATES}): {len(queries)} queries in {time.perf_counter() - start:.1f} s; "
+          f"top-1 {accuracy(cohog_ids[:, 0], truth):.3f}")
+    three_ids = np.concatenate([ids, cohog_ids[:, None, :]], axis=1)
+    three_scores = np.concatenate([scores, cohog_scores[:, None, :]], axis=1)
+    selection_rows("Nordland HOG + SAD + CoHOG", three_ids, three_scores, truth, ("hog", "sad", "cohog"))
+    calibration_rows("Nordland HOG + SAD + CoHOG", three_ids, three_scores, truth, places, PAPER_RULES, (5, 20),
+                     (SequenceSettings(), SequenceSettings("path", 10)))
+
+
 def nordland_limits(ids: np.ndarray, scores: np.ndarray, truth: list[set[int]], places: int,
                     queries: list[np.ndarray], references: list[np.ndarray]) -> None:
     from vpr_technique_nodes import registry
@@ -465,13 +495,28 @@ def corridor(development: bool) -> None:
                      (SequenceSettings(), SequenceSettings("path", 5)))
     if development:
         development_corridor(ids, scores, truth, places)
-    print("\nCorridor selection: paper rules x K = 1, 5, 10, 20 x technique subsets; the simplest configuration within "
+    selection_rows("Corridor", ids, scores, truth, table.techniques)
+    reps = int(np.ceil(607 / len(ids)))
+    tiled_ids, tiled_scores = np.concatenate([ids] * reps)[:607], np.concatenate([scores] * reps)[:607]
+    tiled_truth = (truth * reps)[:607]
+    learn, held = split_frames(607, "blocks")
+    s = select_ensemble(tiled_ids, tiled_scores, tiled_truth, table.techniques, learn, held, PAPER_RULES, (1, 5, 10, 20),
+                        paper_rules=PAPER_RULES)
+    print(f"  search time, 8 techniques x 607 queries (tiled Corridor, {len(learn)} on the calibration split), "
+          f"{s.searched} configurations: {s.seconds:.1f} s (target < 30 s)")
+
+
+def selection_rows(name: str, ids: np.ndarray, scores: np.ndarray, truth: list[set[int]],
+                   techniques: Sequence[str]) -> None:
+    """The chosen ensemble on both split styles, without and with weights, beside the best single
+    technique, the paper's rules and the oracle on the held-out split (and, in hindsight, the best there)."""
+    print(f"\n{name} selection: paper rules x K = 1, 5, 10, 20 x technique subsets; the simplest configuration within "
           "one standard error (5 contiguous blocks of the calibration split) of the highest score there")
     for split in ("blocks", "interleaved"):
         learn, held = split_frames(len(ids), split)
-        hindsight = select_ensemble(ids, scores, truth, table.techniques, held, learn, PAPER_RULES, (1, 5, 10, 20))
+        hindsight = select_ensemble(ids, scores, truth, techniques, held, learn, PAPER_RULES, (1, 5, 10, 20))
         for weighted in (False, True):
-            s = select_ensemble(ids, scores, truth, table.techniques, learn, held, PAPER_RULES, (1, 5, 10, 20),
+            s = select_ensemble(ids, scores, truth, techniques, learn, held, PAPER_RULES, (1, 5, 10, 20),
                                 weighted=weighted, paper_rules=PAPER_RULES)
             half_way = s.best_single[1] + (s.oracle - s.best_single[1]) / 2
             print(f"  split {split} ({len(learn)} calibration / {len(held)} held-out frames), "
@@ -486,14 +531,6 @@ def corridor(development: bool) -> None:
         print(f"    (hindsight, not a choice: the best configuration on the held-out split scores "
               f"{hindsight.top_learn_accuracy:.3f} there: {hindsight.top.label()}; it scores "
               f"{hindsight.top_held_out_accuracy:.3f} on the calibration split)")
-    reps = int(np.ceil(607 / len(ids)))
-    tiled_ids, tiled_scores = np.concatenate([ids] * reps)[:607], np.concatenate([scores] * reps)[:607]
-    tiled_truth = (truth * reps)[:607]
-    learn, held = split_frames(607, "blocks")
-    s = select_ensemble(tiled_ids, tiled_scores, tiled_truth, table.techniques, learn, held, PAPER_RULES, (1, 5, 10, 20),
-                        paper_rules=PAPER_RULES)
-    print(f"  search time, 8 techniques x 607 queries (tiled Corridor, {len(learn)} on the calibration split), "
-          f"{s.searched} configurations: {s.seconds:.1f} s (target < 30 s)")
 
 
 def development_corridor(ids: np.ndarray, scores: np.ndarray, truth: list[set[int]], places: int) -> None:
@@ -579,11 +616,13 @@ def main() -> None:
     parser.add_argument("--development", action="store_true",
                         help="also the development measurements the stage's defaults were chosen on")
     parser.add_argument("--limits", action="store_true", help="also what limits the path at L = 10 on Nordland")
+    parser.add_argument("--with-cohog", action="store_true",
+                        help="also selection and calibration on Nordland with CoHOG as a third technique (+90 s)")
     args = parser.parse_args()
     warm_up(PAPER_RULES)
     if not args.skip_nordland:
         if NORDLAND.exists():
-            nordland(args.development, args.limits)
+            nordland(args.development, args.limits, args.with_cohog)
         else:
             print(f"{NORDLAND} is missing: the Nordland figures are not measured")
     corridor(args.development)
