@@ -196,6 +196,10 @@ def test_the_parameters_file_is_the_voters(tmp_path):
     write_voter_parameters(path, s, "the first half", "the second half")
     parameters = yaml.safe_load(path.read_text())["voter"]["ros__parameters"]
     assert parameters["rule"] == s.best.rule and parameters["voters"] == list(s.best.techniques)
+    assert parameters["ballot_depth"] == s.best.k  # the voter votes at the chosen K whatever the ballots' length
+    from vpr_voter.voter_interface import VOTER_PARAMETERS
+
+    assert set(parameters) <= {p.name for p in VOTER_PARAMETERS}
     if s.best.weights:
         from vpr_voter.weights import parse_weights
 
@@ -203,6 +207,7 @@ def test_the_parameters_file_is_the_voters(tmp_path):
     rclpy_parameter = pytest.importorskip("rclpy.parameter")
     loaded = rclpy_parameter.parameter_dict_from_yaml_file(str(path))  # what --params-file reads
     assert loaded["rule"].value.string_value == s.best.rule
+    assert loaded["ballot_depth"].value.integer_value == s.best.k
 
 
 def test_too_many_techniques_are_refused():
@@ -227,3 +232,35 @@ def test_select_writes_the_voters_parameters_and_a_selection_section(tmp_path):
     assert parameters["voters"] == selection["best"]["techniques"]
     summary = (out / "summary.md").read_text()
     assert "## Selection" in summary and "best single technique" in summary and "oracle bound" in summary
+
+
+def test_the_written_parameters_decide_live_as_the_search_measured(tmp_path):
+    """ensemble.yaml in a voter fed the technique nodes' full 20-id ballots decides every frame as the
+    chosen configuration did in the search (its K read from ballot_depth, its voters, its weights)."""
+    from vpr_msgs_py import BallotData
+    from vpr_voter.calibration import split_frames
+    from vpr_voter.evaluation.ballots import load_ballot_bags
+    from vpr_voter.synchroniser import SyncConfig
+    from vpr_voter.voter_core import VoterCore, voting_settings
+    from vpr_voter.voter_interface import VOTER_PARAMETERS
+
+    table = load_ballot_bags([BALLOTS], 20)
+    learn, held = split_frames(len(table.ids), "blocks")
+    s = select_ensemble(table.ids, table.scores, table.truth, table.techniques, learn, held, RULES, (1, 5),
+                        weighted=True)
+    assert s.best.k < table.k  # the ballots hold more ids than the choice reads
+    path = tmp_path / "ensemble.yaml"
+    write_voter_parameters(path, s, "the first half", "the second half")
+    parameters = yaml.safe_load(path.read_text())["voter"]["ros__parameters"]
+    defaults = {p.name: (list(p.default) if p.kind == "str_list" else p.default) for p in VOTER_PARAMETERS}
+    core = VoterCore(SyncConfig(voters=tuple(parameters["voters"])), voting_settings({**defaults, **parameters}))
+    chosen = [table.techniques.index(t) for t in s.best.techniques]
+    expected = vote_batch(s.best.rule, table.ids[:, chosen, :s.best.k], table.scores[:, chosen, :s.best.k],
+                          weights=list(s.best.weights) or None).winners
+    for f, stamp in enumerate(table.stamps):
+        outcomes = []
+        for n in chosen:
+            outcomes += core.add(BallotData(int(stamp), table.techniques[n], table.reference_set, table.ids[f, n],
+                                            table.scores[f, n], reference_count=table.reference_count), float(f))
+        [outcome] = outcomes
+        assert outcome.winner == expected[f], f"frame {f}"

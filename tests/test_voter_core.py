@@ -158,3 +158,32 @@ def test_the_time_the_sequence_stage_adds_is_measured_per_frame_and_reported_on_
     values = dict(diagnostics.statuses(core, "borda", empty, empty)[-1].values)
     assert values["sequence_stage_samples"] == "5"
     assert 0.0 < float(values["sequence_stage_p50_ms"]) <= float(values["sequence_stage_max_ms"])
+
+
+def test_ballot_depth_votes_on_the_first_ids_of_each_ballot_only():
+    def decided(depth: int):
+        core = VoterCore(SyncConfig(voters=("hog", "sad")), voting_settings({**DEFAULTS, "rule": "borda",
+                                                                            "ballot_depth": depth}))
+        core.add(ballot(5, "hog", [3, 4, 5]), 0.0)
+        [outcome] = core.add(ballot(5, "sad", [6, 4, 5]), 0.0)
+        return outcome
+
+    full, first = decided(0), decided(1)
+    assert full.winner == 4  # 2 + 2 Borda points over all three ids
+    alone = vote("borda", [([3], [1.0]), ([6], [1.0])])
+    assert first.winner == alone.winner and first.result.ranking.tolist() == alone.ranking.tolist()
+    assert set(first.ranking.tolist()) == {3, 6}  # the ids beyond the depth are never read
+
+
+def test_ballot_depth_picks_the_calibration_learned_for_that_k(tmp_path):
+    from vpr_voter.calibration import Calibration, write_calibrations
+
+    entries = [Calibration("constant", (), intercept=p, configuration={"rule": "plurality", "sequence": "none", "k": k})
+               for k, p in ((5, 0.25), (20, 0.75))]
+    path = tmp_path / "calibration.json"
+    write_calibrations(path, entries)
+    values = {**DEFAULTS, "rule": "plurality", "calibration": str(path)}
+    assert voting_settings({**values, "ballot_depth": 5}).calibration.intercept == 0.25
+    assert voting_settings(values).calibration.intercept == 0.75  # all ids: the largest K learned
+    with pytest.raises(ValueError, match="K 10"):
+        voting_settings({**values, "ballot_depth": 10})

@@ -278,9 +278,10 @@ def correct_of_matrix(top1: np.ndarray, keys: np.ndarray, places: int) -> np.nda
 
 
 def voter_parameters(selection: Selection) -> dict[str, Any]:
-    """The voter's parameters for the chosen configuration (a ROS 2 parameters file's `voter` entry)."""
+    """The voter's parameters for the chosen configuration (a ROS 2 parameters file's `voter` entry):
+    its rule, its voters, K as `ballot_depth` and the weights when it has them."""
     best = selection.best
-    parameters: dict[str, Any] = {"rule": best.rule, "voters": list(best.techniques)}
+    parameters: dict[str, Any] = {"rule": best.rule, "voters": list(best.techniques), "ballot_depth": best.k}
     if best.weights:
         parameters["weights"] = ",".join(f"{t}={w:.6g}" for t, w in zip(best.techniques, best.weights))
     return {"voter": {"ros__parameters": parameters}}
@@ -295,5 +296,6 @@ def write_voter_parameters(path: str | Path, selection: Selection, learned_on: s
               f"# chosen on {learned_on} (accuracy {selection.learn_accuracy:.3f}); on {measured_on}: "
               f"{selection.held_out_accuracy:.3f} (best single technique {selection.best_single[0]} "
               f"{selection.best_single[1]:.3f}, oracle {selection.oracle:.3f})",
-              f"# the technique nodes' ballots must hold K = {best.k} ids: set their top_k to {best.k}"]
+              f"# the voter reads the first K = {best.k} ids of each ballot (ballot_depth); the technique nodes' "
+              f"top_k must be at least {best.k}"]
     Path(path).write_text("\n".join(header) + "\n" + yaml.safe_dump(voter_parameters(selection), sort_keys=False))

@@ -39,6 +39,7 @@ class VotingSettings:
     rule: str = "condorcet"
     fallback_rule: str = "schulze"
     top_k: int = 10  # ids of the fused ranking kept (0 = all)
+    ballot_depth: int = 0  # ids of each ballot the rule reads, its first ones (0 = all)
     weights: Mapping[str, float] = field(default_factory=dict)
     tie_break: str = "total,id"
     min_confidence: float = 0.0  # no pose below it
@@ -78,13 +79,16 @@ def sync_config(values: Mapping[str, Any]) -> SyncConfig:
 
 def voting_settings(values: Mapping[str, Any]) -> VotingSettings:
     """The voting settings from the voter's parameter values (the weights text parsed, the calibration
-    of the rule and stage read from its file). ValueError names what does not fit."""
+    of the rule, stage and K = ballot_depth, when set, read from its file). ValueError names what does not fit."""
     sequence = SequenceSettings(values["sequence"], int(values["sequence_length"]), float(values["velocity_min"]),
                                 float(values["velocity_max"]), int(values["velocity_steps"]), int(values["hmm_band"]),
                                 float(values["hmm_floor"]))
-    calibration = (load_calibration(values["calibration"], rule=values["rule"], sequence=sequence.sequence)
+    depth = int(values["ballot_depth"])
+    calibration = (load_calibration(values["calibration"], rule=values["rule"], sequence=sequence.sequence,
+                                    k=depth or None)
                    if values["calibration"] else None)
     return VotingSettings(rule=values["rule"], fallback_rule=values["fallback_rule"], top_k=int(values["top_k"]),
+                          ballot_depth=depth,
                           weights=parse_weights(values["weights"]), tie_break=values["tie_break"],
                           min_confidence=float(values["min_confidence"]),
                           pose_candidates=int(values["pose_candidates"]),
@@ -145,7 +149,8 @@ class VoterCore:
 
     def decide(self, decision: Decision) -> Outcome:
         s = self.settings
-        ballots = [(b.ids, b.scores) for b in decision.ballots]
+        depth = s.ballot_depth or None
+        ballots = [(b.ids[:depth], b.scores[:depth]) for b in decision.ballots]
         result = vote(s.rule, ballots, weights=weights_for(decision.voters, s.weights), tie_break=s.tie_break,
                       fallback_rule=s.fallback_rule or None)
         if result.refused_rule:

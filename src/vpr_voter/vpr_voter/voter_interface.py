@@ -45,6 +45,9 @@ VOTER_PARAMETERS: tuple[Param, ...] = (
           "a whole stream that moves resets the voter)", minimum=0.001, maximum=1e9),
     Param("max_ids", 1000, "longest ballot accepted (longer ones are rejected unread)", minimum=1,
           maximum=1_000_000),
+    Param("ballot_depth", 0, "ids of each ballot the rule reads, its first ones (0 = all): the K of "
+          "vpr-evaluate --top-k and --select, so that ballots of top_k 20 can be voted at K = 5", minimum=0,
+          maximum=1_000_000),
     Param("reference_set", "", "the reference map ballots must name (empty: the map's, or learned from the "
           "first decided frame, then fixed)"),
     Param("reference_count", 0, "references in the map; ids at or beyond it are rejected (0: the map's, or "
@@ -77,7 +80,7 @@ VOTER_PARAMETERS: tuple[Param, ...] = (
     Param("hmm_floor", 1.0, "an unlisted place's hmm emission (the fused winner's is 1 + hmm_floor)",
           minimum=1e-9, maximum=1e6),
     Param("calibration", "", "calibration file of vpr-evaluate --calibrate: PlaceMatch.confidence becomes "
-          "P(correct) (it must hold an entry for the rule and sequence stage)"),
+          "P(correct) (it must hold an entry for the rule and sequence stage, and for K = ballot_depth when set)"),
     Param("record", "", "JSON-lines file every decision is appended to (optional)", when="configure"),
     Param("autostart", True, "configure and activate at start (false: wait for a lifecycle manager)",
           when="start"),
