@@ -187,3 +187,24 @@ def test_ballot_depth_picks_the_calibration_learned_for_that_k(tmp_path):
     assert voting_settings(values).calibration.intercept == 0.75  # all ids: the largest K learned
     with pytest.raises(ValueError, match="K 10"):
         voting_settings({**values, "ballot_depth": 10})
+
+
+def test_a_calibration_learned_for_other_sequence_settings_or_voters_is_named_in_a_warning(tmp_path):
+    from vpr_voter.calibration import Calibration, write_calibrations
+    from vpr_voter.voter_core import calibration_warning
+
+    learned = {"rule": "borda", "sequence": "path", "k": 5, "techniques": ["hog", "sad"],
+               "sequence_settings": {"sequence": "path", "sequence_length": 5, "velocity_min": 0.8, "velocity_max": 1.2,
+                                     "velocity_steps": 5, "hmm_band": 1, "hmm_floor": 1.0}}
+    path = tmp_path / "calibration.json"
+    write_calibrations(path, [Calibration("constant", (), intercept=0.5, configuration=learned)])
+    values = {**DEFAULTS, "rule": "borda", "sequence": "path", "sequence_length": 5, "voters": ["hog", "sad"],
+              "calibration": str(path)}
+    assert calibration_warning(values, voting_settings(values)) == ""  # as learned
+    assert calibration_warning({**values, "calibration": ""}, voting_settings({**values, "calibration": ""})) == ""
+    other = {**values, "sequence_length": 10, "voters": ["hog", "sad", "cohog"]}
+    warning = calibration_warning(other, voting_settings(other))
+    assert "sequence_length 10 (learned with 5)" in warning and "voters hog, sad, cohog" in warning
+    assert "vpr-evaluate --calibrate" in warning
+    unnamed = {**values, "voters": [], "hmm_floor": 2.0}  # voters learned from arrivals; the path ignores hmm_floor
+    assert calibration_warning(unnamed, voting_settings(unnamed)) == ""

@@ -261,3 +261,20 @@ def test_the_sequence_stage_runs_live_and_resets_on_its_service(graph, feeder):
     future = client.call_async(Trigger.Request())
     feeder.recorder.wait_for(future.done, 10, "the reset")
     assert future.result().success and "reset" in future.result().message
+
+
+def test_ballot_depth_and_a_calibration_for_other_settings_in_the_live_voter(graph, feeder, tmp_path):
+    from vpr_voter.calibration import Calibration, write_calibrations
+
+    calibration = tmp_path / "calibration.json"
+    write_calibrations(calibration, [Calibration("constant", (), intercept=0.6, configuration={
+        "rule": "borda", "sequence": "none", "k": 1, "techniques": ["hog", "sad"]})])
+    graph.voter("voter", rule="borda", voters=TECHNIQUES, timeout=1.0, ballot_depth=1, calibration=str(calibration))
+    feeder.wait_for_voter()
+    assert "learned for another configuration: voters hog, sad, cohog (learned with hog, sad)" in graph.log("voter")
+    for technique, ids in zip(TECHNIQUES, ((7, 5, 6), (8, 5, 6), (9, 5, 6))):  # all ids: 5 would win
+        feeder.ballot(START, technique, ids=ids)
+    feeder.recorder.wait_for(lambda: len(feeder.matches()) >= 1, 20, "the decision")
+    [match] = feeder.matches()
+    assert match.reference_id == 7 and set(match.ranking) == {7, 8, 9}  # only each ballot's first id was read
+    assert match.confidence == pytest.approx(0.6)  # the K = 1 calibration's probability

@@ -159,6 +159,25 @@ class Calibration:
             raise CalibrationError(f"{where}: malformed entry ({error!r}); re-create it with vpr-evaluate --calibrate") from None
         raise CalibrationError(f"{where}: unknown method {method!r}; known: {', '.join(METHODS)}, constant")
 
+    def differences(self, sequence_settings: Mapping[str, Any] | None = None,
+                    techniques: Sequence[str] = ()) -> list[str]:
+        """What of a voter's configuration differs from the one this map was learned for, one phrase
+        each: the sequence stage's settings that shape its score (path: sequence_length and the
+        velocities; hmm: the velocities' centre, hmm_band, hmm_floor) and the techniques (when both
+        name them). Values the file does not record are not compared."""
+        learned = self.configuration
+        out = []
+        stage = dict(learned.get("sequence_settings") or {})
+        used = dict(sequence_settings or {})
+        if stage and used and stage.get("sequence") == used.get("sequence") and used.get("sequence") != "none":
+            names = (("sequence_length", "velocity_min", "velocity_max", "velocity_steps") if used["sequence"] == "path"
+                     else ("velocity_min", "velocity_max", "hmm_band", "hmm_floor"))
+            out += [f"{name} {used[name]} (learned with {stage[name]})" for name in names
+                    if name in stage and name in used and used[name] != stage[name]]
+        if techniques and learned.get("techniques") and sorted(techniques) != sorted(learned["techniques"]):
+            out.append(f"voters {', '.join(techniques)} (learned with {', '.join(learned['techniques'])})")
+        return out
+
     def describe(self) -> str:
         """One line: the configuration and the map."""
         c = self.configuration

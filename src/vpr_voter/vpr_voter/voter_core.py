@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 import time
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -94,6 +94,18 @@ def voting_settings(values: Mapping[str, Any]) -> VotingSettings:
                           pose_candidates=int(values["pose_candidates"]),
                           position_sigma_floor=float(values["position_sigma_floor"]),
                           yaw_sigma_floor=float(values["yaw_sigma_floor"]), sequence=sequence, calibration=calibration)
+
+
+def calibration_warning(values: Mapping[str, Any], settings: VotingSettings) -> str:
+    """"" when the loaded calibration was learned for these settings (as far as its file records
+    them), else the warning the voter logs: what differs, and what to do."""
+    if settings.calibration is None:
+        return ""
+    differences = settings.calibration.differences(asdict(settings.sequence), tuple(values["voters"]))
+    if not differences:
+        return ""
+    return (f"calibration {values['calibration']} was learned for another configuration: {'; '.join(differences)}; "
+            "its probabilities may not hold: learn one for these settings with vpr-evaluate --calibrate")
 
 
 class VoterCore:

@@ -32,7 +32,7 @@ from vpr_msgs_py.node_main import NodeStartError, run_node
 from vpr_msgs_py.parameters import help_text
 from vpr_voter.latency import LatencyWindow
 from vpr_voter.sequence import warm_up as warm_up_sequence
-from vpr_voter.voter_core import VoterCore, record_line, sync_config, voting_settings
+from vpr_voter.voter_core import VoterCore, calibration_warning, record_line, sync_config, voting_settings
 from vpr_voter.voter_diagnostics import VoterDiagnostics
 from vpr_voter.voter_interface import VOTER_PARAMETERS
 from vpr_voter.voter_messages import place_match, pose_with_covariance
@@ -93,6 +93,8 @@ class VoterNode(ManagedNode):
         kernels = ", ".join(name for name in compiled if name.startswith("sequence"))
         self.get_logger().info(f"configured: {values['rule']} (fallback {values['fallback_rule']}"
                                f"{', ' + kernels if kernels else ''}, compiled in {sum(compiled.values()):.2f} s){posed}")
+        if warning := calibration_warning(values, self.core.settings):
+            self.get_logger().warning(warning)
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -126,6 +128,8 @@ class VoterNode(ManagedNode):
             settings = voting_settings(values)
             warm_up_sequence(settings.sequence)  # a stage switched on at run time compiles now, not on a frame
             self.core.configure(sync_config(values), settings)
+            if warning := calibration_warning(values, settings):
+                self.get_logger().warning(warning)
 
     # --- frames ----------------------------------------------------------------------------------
     def on_ballot(self, msg: Ballot) -> None:
