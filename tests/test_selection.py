@@ -234,9 +234,11 @@ def test_select_writes_the_voters_parameters_and_a_selection_section(tmp_path):
     assert "## Selection" in summary and "best single technique" in summary and "oracle bound" in summary
 
 
-def test_the_written_parameters_decide_live_as_the_search_measured(tmp_path):
+@pytest.mark.parametrize("tie_break", ["total,id", "id"])
+def test_the_written_parameters_decide_live_as_the_search_measured(tmp_path, tie_break):
     """ensemble.yaml in a voter fed the technique nodes' full 20-id ballots decides every frame as the
-    chosen configuration did in the search (its K read from ballot_depth, its voters, its weights)."""
+    chosen configuration did in the search (its K read from ballot_depth, its voters, its weights, its
+    tie-break chain)."""
     from vpr_msgs_py import BallotData
     from vpr_voter.calibration import split_frames
     from vpr_voter.evaluation.ballots import load_ballot_bags
@@ -247,16 +249,17 @@ def test_the_written_parameters_decide_live_as_the_search_measured(tmp_path):
     table = load_ballot_bags([BALLOTS], 20)
     learn, held = split_frames(len(table.ids), "blocks")
     s = select_ensemble(table.ids, table.scores, table.truth, table.techniques, learn, held, RULES, (1, 5),
-                        weighted=True)
+                        weighted=True, tie_break=tie_break)
     assert s.best.k < table.k  # the ballots hold more ids than the choice reads
     path = tmp_path / "ensemble.yaml"
     write_voter_parameters(path, s, "the first half", "the second half")
     parameters = yaml.safe_load(path.read_text())["voter"]["ros__parameters"]
+    assert parameters["tie_break"] == tie_break
     defaults = {p.name: (list(p.default) if p.kind == "str_list" else p.default) for p in VOTER_PARAMETERS}
     core = VoterCore(SyncConfig(voters=tuple(parameters["voters"])), voting_settings({**defaults, **parameters}))
     chosen = [table.techniques.index(t) for t in s.best.techniques]
     expected = vote_batch(s.best.rule, table.ids[:, chosen, :s.best.k], table.scores[:, chosen, :s.best.k],
-                          weights=list(s.best.weights) or None).winners
+                          weights=list(s.best.weights) or None, tie_break=tie_break).winners
     for f, stamp in enumerate(table.stamps):
         outcomes = []
         for n in chosen:

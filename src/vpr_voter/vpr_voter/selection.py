@@ -36,6 +36,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from vpr_voter.profile import parse_tie_break
 from vpr_voter.result import NO_DECISION
 from vpr_voter.voting import vote_batch
 
@@ -87,6 +88,7 @@ class Selection:
     within_noise: int = 0  # configurations within `noise` of the top's score
     folds: int = 0
     learn_best_single: tuple[str, float] = ("", 0.0)  # the single technique scoring highest on the calibration split
+    tie_break: tuple[str, ...] = ()  # the chain every configuration was decided with (parse_tie_break's)
 
     @property
     def share_of_gap(self) -> float:
@@ -268,7 +270,8 @@ def select_ensemble(ids: np.ndarray, scores: np.ndarray, truth: Sequence[set[int
                      float(top1_held.any(axis=1).mean()), len(scored), time.perf_counter() - started, runners_up,
                      top=configuration(top), top_learn_accuracy=-top[0] / len(learn),
                      top_held_out_accuracy=runners_up[0][2], noise=noise, within_noise=len(within), folds=blocks,
-                     learn_best_single=(techniques[int(np.argmax(learn_single))], float(learn_single.max())))
+                     learn_best_single=(techniques[int(np.argmax(learn_single))], float(learn_single.max())),
+                     tie_break=parse_tie_break(tie_break))
 
 
 def correct_of_matrix(top1: np.ndarray, keys: np.ndarray, places: int) -> np.ndarray:
@@ -279,9 +282,12 @@ def correct_of_matrix(top1: np.ndarray, keys: np.ndarray, places: int) -> np.nda
 
 def voter_parameters(selection: Selection) -> dict[str, Any]:
     """The voter's parameters for the chosen configuration (a ROS 2 parameters file's `voter` entry):
-    its rule, its voters, K as `ballot_depth` and the weights when it has them."""
+    its rule, its voters, K as `ballot_depth`, the tie-break chain it was decided with and the weights
+    when it has them."""
     best = selection.best
     parameters: dict[str, Any] = {"rule": best.rule, "voters": list(best.techniques), "ballot_depth": best.k}
+    if selection.tie_break:
+        parameters["tie_break"] = ",".join(selection.tie_break)
     if best.weights:
         parameters["weights"] = ",".join(f"{t}={w:.6g}" for t, w in zip(best.techniques, best.weights))
     return {"voter": {"ros__parameters": parameters}}
