@@ -208,3 +208,22 @@ def test_a_calibration_learned_for_other_sequence_settings_or_voters_is_named_in
     assert "vpr-evaluate --calibrate" in warning
     unnamed = {**values, "voters": [], "hmm_floor": 2.0}  # voters learned from arrivals; the path ignores hmm_floor
     assert calibration_warning(unnamed, voting_settings(unnamed)) == ""
+
+
+def test_calibrated_frames_whose_ballots_are_longer_than_the_calibrations_k_are_counted(tmp_path):
+    from vpr_voter.calibration import Calibration, write_calibrations
+
+    path = tmp_path / "calibration.json"
+    write_calibrations(path, [Calibration("constant", (), intercept=0.5,
+                                          configuration={"rule": "plurality", "sequence": "none", "k": 2})])
+    values = {**DEFAULTS, "rule": "plurality", "calibration": str(path)}
+    diagnostics = VoterDiagnostics("/voter")
+    empty = LatencyWindow(10)
+    for depth, ids, beyond in ((0, [7, 8], 0), (0, [7, 8, 9], 1), (2, [7, 8, 9], 0)):
+        core = VoterCore(SyncConfig(voters=("hog",)), voting_settings({**values, "ballot_depth": depth}))
+        core.add(ballot(5, "hog", ids), 0.0)
+        assert core.counts["beyond_calibration"] == beyond, (depth, ids)
+        decisions = diagnostics.statuses(core, "plurality", empty, empty)[-1]
+        assert dict(decisions.values)["beyond_calibration"] == str(beyond)
+        assert (decisions.level == "WARN") == bool(beyond)
+        diagnostics = VoterDiagnostics("/voter")

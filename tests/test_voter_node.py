@@ -278,3 +278,11 @@ def test_ballot_depth_and_a_calibration_for_other_settings_in_the_live_voter(gra
     [match] = feeder.matches()
     assert match.reference_id == 7 and set(match.ranking) == {7, 8, 9}  # only each ballot's first id was read
     assert match.confidence == pytest.approx(0.6)  # the K = 1 calibration's probability
+    assert "more ids than the K" not in graph.log("voter")  # read at K = 1, as learned
+    graph.stop("voter")
+    graph.voter("voter", rule="borda", voters=TECHNIQUES, timeout=1.0, calibration=str(calibration))  # every id
+    feeder.wait_for_voter()
+    for technique in TECHNIQUES:
+        feeder.ballot(START + S, technique, ids=(7, 5, 6))
+    feeder.recorder.wait_for(lambda: "more ids than the K = 1 the calibration was learned at" in graph.log("voter"),
+                             20, "a warning that the ballots are deeper than the calibration's K")

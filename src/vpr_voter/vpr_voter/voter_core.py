@@ -110,8 +110,9 @@ def calibration_warning(values: Mapping[str, Any], settings: VotingSettings) -> 
 
 class VoterCore:
     """Ballots in, outcomes out. `counts` holds fallback (frames decided by the fallback rule),
-    refused (frames neither rule decided), pose_suppressed (confidence below min_confidence) and
-    sequence_resets. `sequence_seconds` holds the time the sequence stage added to each frame it ran
+    refused (frames neither rule decided), pose_suppressed (confidence below min_confidence),
+    sequence_resets and beyond_calibration (calibrated frames whose ballots, read whole because
+    ballot_depth is 0, hold more ids than the K the calibration was learned at). `sequence_seconds` holds the time the sequence stage added to each frame it ran
     on (its update, and its creation on the first frame after a switch), measured on this process's
     clock (time.perf_counter)."""
 
@@ -175,6 +176,9 @@ class VoterCore:
         confidence = sequence.confidence if sequence is not None else float(result.confidence)
         if s.calibration is not None and winner >= 0:
             confidence = s.calibration.probability(frame_evidence(result, ballots, sequence))
+            learned_k = int(s.calibration.configuration.get("k", 0))
+            if learned_k and not s.ballot_depth and any(len(ids) > learned_k for ids, _ in ballots):
+                self.counts["beyond_calibration"] += 1
         keep = (lambda a: a) if s.top_k == 0 else (lambda a: a[:s.top_k])
         ranking, scores = (sequence.ranking, sequence.scores) if sequence is not None else (result.ranking, result.scores)
         pose = None

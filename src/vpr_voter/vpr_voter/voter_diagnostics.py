@@ -19,7 +19,8 @@ from vpr_voter.voter_core import VoterCore
 
 TECHNIQUE_PROBLEMS = ("missing", "late", "duplicate", "wrong_reference_set", "unexpected", "stamp_jump",
                       "malformed", "oversized")
-FRAME_PROBLEMS = ("dropped", "evicted", "resets", "unseen", "fallback", "refused")
+FRAME_PROBLEMS = ("dropped", "evicted", "resets", "unseen", "fallback", "refused", "beyond_calibration")
+CORE_FRAME_COUNTS = ("fallback", "refused", "beyond_calibration")  # frame counts the voter core keeps
 EXPLAIN = {
     "missing": "frames decided without its ballot", "late": "ballots after their frame was decided",
     "duplicate": "second ballots for a frame", "wrong_reference_set": "ballots of another reference set",
@@ -28,6 +29,7 @@ EXPLAIN = {
     "dropped": "frames dropped with fewer than min_voters ballots", "evicted": "frames decided early (max_pending)",
     "resets": "stream jumps followed", "unseen": "frames no technique sent a ballot for (gaps in the stamps)",
     "fallback": "frames the rule refused, decided by fallback_rule", "refused": "frames no rule decided",
+    "beyond_calibration": "frames whose ballots hold more ids than the calibration's K: set ballot_depth to it",
 }
 
 
@@ -65,7 +67,7 @@ class VoterDiagnostics:
         recent = self._problems("<frames>", frames, FRAME_PROBLEMS)
         if match_publishers > 1:
             recent.append(f"{match_publishers} publishers on the match topic: another voter publishes there too")
-        values = [(k, str(frames[k])) for k in FRAME_COUNTS + ("fallback", "refused")]
+        values = [(k, str(frames[k])) for k in FRAME_COUNTS + CORE_FRAME_COUNTS]
         values += [("pending", str(len(sync.pending))), ("rule", rule), ("reference_set", sync.reference_set),
                    ("reference_count", str(sync.reference_count)), ("pose_suppressed", str(core.counts["pose_suppressed"])),
                ("match_subscribers", str(match_subscribers))]

@@ -48,6 +48,7 @@ class VoterNode(ManagedNode):
     def __init__(self, **kwargs: Any) -> None:
         self.from_map: dict[str, Any] = {}  # reference_set and reference_count read from the map bag
         self.core: VoterCore | None = None
+        self.beyond_calibration_seen = 0  # the core's beyond_calibration count last warned about
         self.subscription = self.tick = self.diagnostics_timer = self.record = None
         self.match_publisher = self.pose_publisher = self.diagnostics_publisher = self.reset_service = None
         super().__init__("voter", lambda overrides: VOTER_PARAMETERS, **kwargs)
@@ -72,6 +73,7 @@ class VoterNode(ManagedNode):
                 poses = map_poses.poses
             values = self.effective(values)
             self.core = VoterCore(sync_config(values), voting_settings(values), poses)
+            self.beyond_calibration_seen = 0
             compiled = warm_up([values["rule"], values["fallback_rule"]], parallel=False)  # it decides frame by frame
             stage = voting_settings(values).sequence
             if stage.enabled:  # the stage's kernels too, here rather than on the first frame
@@ -164,6 +166,12 @@ class VoterNode(ManagedNode):
         for event in self.core.sync.events:
             self.get_logger().warning(event)
         self.core.sync.events.clear()
+        beyond = self.core.counts["beyond_calibration"]
+        if beyond > self.beyond_calibration_seen and self.core.settings.calibration is not None:
+            self.beyond_calibration_seen = beyond
+            k = self.core.settings.calibration.configuration.get("k")
+            self.warn("beyond_calibration", f"ballots hold more ids than the K = {k} the calibration was learned at "
+                      f"({beyond} frames so far): its probabilities may not hold; set ballot_depth to {k}")
         for outcome in outcomes:
             latency = time.monotonic() - outcome.decision.first_arrival
             self.match_publisher.publish(place_match(outcome, latency))
