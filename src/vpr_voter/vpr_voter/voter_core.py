@@ -112,9 +112,9 @@ class VoterCore:
     """Ballots in, outcomes out. `counts` holds fallback (frames decided by the fallback rule),
     refused (frames neither rule decided), pose_suppressed (confidence below min_confidence),
     sequence_resets and beyond_calibration (calibrated frames whose ballots, read whole because
-    ballot_depth is 0, hold more ids than the K the calibration was learned at). `sequence_seconds` holds the time the sequence stage added to each frame it ran
-    on (its update, and its creation on the first frame after a switch), measured on this process's
-    clock (time.perf_counter)."""
+    ballot_depth is 0, hold more ids than the K the calibration was learned at). `sequence_seconds`
+    holds the time the sequence stage added to each frame it ran on (its update, and its creation on
+    the first frame after a switch), measured on this process's clock (time.perf_counter)."""
 
     def __init__(self, config: SyncConfig, settings: VotingSettings, poses: Sequence[Pose | None] | None = None):
         self.sync = Synchroniser(config)
