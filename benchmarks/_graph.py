@@ -176,6 +176,19 @@ def wait_for_voter(path: Path, voter: subprocess.Popen, limit_s: float = 180.0) 
                        f"(logs in {path.parent})")
 
 
+def wait_for_ballot_readers(path: Path, techniques: int, voter: subprocess.Popen, limit_s: float = 60.0) -> None:
+    """Wait until the monitor writing `path` saw `techniques` technique statuses each with a matched
+    ballot reader (`ballot_subscribers` >= 1: the voter's subscription, and the monitor's when it
+    records ballots), so that no ballot of the first frames is published to no one."""
+    deadline = time.time() + limit_s
+    while time.time() < deadline and voter.poll() is None:
+        latest = diagnostic_values(read_records(path))
+        if sum(int(v.get("ballot_subscribers", 0)) >= 1 for v in latest.values() if "answered" in v) >= techniques:
+            return
+        time.sleep(0.2)
+    raise RuntimeError(f"the techniques' ballots had no reader within {limit_s:.0f} s (logs in {path.parent})")
+
+
 def played_frames(player_log: str) -> int:
     """Frames the player reports having published ("played N frames"), 0 when it did not say."""
     return int(player_log.split("played ")[1].split()[0]) if "played " in player_log else 0

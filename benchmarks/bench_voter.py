@@ -21,7 +21,8 @@ import time
 from pathlib import Path
 
 from _graph import (BALLOTS_BAG, EIGHT, IMAGES_BAG, Processes, cpu_percent, diagnostic_values, monitor_argv, node_argv,
-                    played_frames, proc_stats, read_records, status_of, voter_counters)
+                    played_frames, proc_stats, read_records, status_of, voter_counters, wait_for_ballot_readers,
+                    wait_for_voter)
 
 # The graph's command lines: today's node parameters and topics, in one place.
 TECHNIQUE_MODULE, VOTER_MODULE, PLAYER_MODULE = "vpr_technique_nodes.technique_node", "vpr_voter.voter_node", "vpr_voter.player"
@@ -50,6 +51,10 @@ def main() -> None:
             graph.start(name, node_argv(TECHNIQUE_MODULE, dict(TECHNIQUE_PARAMS, label=name), {"__node": name.lower()}), env)
         voter = graph.start("voter", node_argv(VOTER_MODULE, voter_params), env)
         graph.start("monitor", monitor_argv(logs / "monitor.jsonl", matches=MATCH_TOPIC, diagnostics=DIAGNOSTICS_TOPIC), env)
+        # The player waits for the image subscribers (the techniques) only: frames played before the voter
+        # reads the techniques' ballots would be lost to it at start-up, and counted as lost here.
+        wait_for_voter(logs / "monitor.jsonl", voter)
+        wait_for_ballot_readers(logs / "monitor.jsonl", len(EIGHT), voter)
         player = graph.start("player", [sys.executable, "-m", PLAYER_MODULE, str(IMAGES_BAG), "--rate", str(args.rate),
                                         "--loop", "--duration", str(args.duration), "--wait-for", "8"], env)
         while player.poll() is None:
