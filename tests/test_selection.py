@@ -13,7 +13,8 @@ import yaml
 
 from vpr_voter.evaluation.metrics import correct_matches, oracle_bound
 from vpr_voter.selection import (FOLDS, SelectionError, cross_validated_weights, fold_blocks, reciprocal_ranks,
-                                  select_ensemble, standard_error, technique_weights, truth_keys, write_voter_parameters)
+                                  VOTER_KEY, select_ensemble, standard_error, technique_weights, truth_keys,
+                                  write_voter_parameters)
 from vpr_voter.voting import vote_batch
 
 REPO = Path(__file__).resolve().parent.parent
@@ -194,7 +195,7 @@ def test_the_parameters_file_is_the_voters(tmp_path):
     s = select_ensemble(ids, scores, truth, TECHNIQUES, np.arange(30), np.arange(30, 60), RULES, (3,), weighted=True)
     path = tmp_path / "ensemble.yaml"
     write_voter_parameters(path, s, "the first half", "the second half")
-    parameters = yaml.safe_load(path.read_text())["voter"]["ros__parameters"]
+    parameters = yaml.safe_load(path.read_text())[VOTER_KEY]["ros__parameters"]
     assert parameters["rule"] == s.best.rule and parameters["voters"] == list(s.best.techniques)
     assert parameters["ballot_depth"] == s.best.k  # the voter votes at the chosen K whatever the ballots' length
     from vpr_voter.voter_interface import VOTER_PARAMETERS
@@ -228,7 +229,7 @@ def test_select_writes_the_voters_parameters_and_a_selection_section(tmp_path):
     assert selection["searched"] == 255 * 5 * 2
     assert set(selection["paper_rules"]) == set(RULES)
     assert selection["learned_on"] != selection["measured_on"]
-    parameters = yaml.safe_load((out / "ensemble.yaml").read_text())["voter"]["ros__parameters"]
+    parameters = yaml.safe_load((out / "ensemble.yaml").read_text())[VOTER_KEY]["ros__parameters"]
     assert parameters["voters"] == selection["best"]["techniques"]
     summary = (out / "summary.md").read_text()
     assert "## Selection" in summary and "best single technique" in summary and "oracle bound" in summary
@@ -253,7 +254,7 @@ def test_the_written_parameters_decide_live_as_the_search_measured(tmp_path, tie
     assert s.best.k < table.k  # the ballots hold more ids than the choice reads
     path = tmp_path / "ensemble.yaml"
     write_voter_parameters(path, s, "the first half", "the second half")
-    parameters = yaml.safe_load(path.read_text())["voter"]["ros__parameters"]
+    parameters = yaml.safe_load(path.read_text())[VOTER_KEY]["ros__parameters"]
     assert parameters["tie_break"] == tie_break
     defaults = {p.name: (list(p.default) if p.kind == "str_list" else p.default) for p in VOTER_PARAMETERS}
     core = VoterCore(SyncConfig(voters=tuple(parameters["voters"])), voting_settings({**defaults, **parameters}))

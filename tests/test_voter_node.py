@@ -286,3 +286,16 @@ def test_ballot_depth_and_a_calibration_for_other_settings_in_the_live_voter(gra
         feeder.ballot(START + S, technique, ids=(7, 5, 6))
     feeder.recorder.wait_for(lambda: "more ids than the K = 1 the calibration was learned at" in graph.log("voter"),
                              20, "a warning that the ballots are deeper than the calibration's K")
+
+
+def test_the_chosen_ensembles_file_applies_to_a_voter_in_a_namespace(graph, tmp_path):
+    from vpr_voter.selection import Configuration, Selection, write_voter_parameters
+
+    chosen = Selection(Configuration(("hog", "sad"), "borda", 5), 0.9, 0.9, ("hog", 0.8), {}, 1.0, 1, 0.0)
+    path = tmp_path / "ensemble.yaml"
+    write_voter_parameters(path, chosen, "the first half", "the second half")
+    graph.start("voter", "vpr_voter.voter_node", "--ros-args", "-r", "__ns:=/robot1", "--params-file", str(path))
+    deadline = time.monotonic() + 120
+    while "configured:" not in graph.log("voter") and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert "configured: borda" in graph.log("voter")  # a plain `voter` key left /robot1/voter at condorcet

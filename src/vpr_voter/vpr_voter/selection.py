@@ -280,8 +280,12 @@ def correct_of_matrix(top1: np.ndarray, keys: np.ndarray, places: int) -> np.nda
     return (top1 != NO_DECISION) & _member(f * places + top1, keys)
 
 
+VOTER_KEY = "/**/voter"  # a ROS 2 parameters file's key for a node named voter in any namespace
+
+
 def voter_parameters(selection: Selection) -> dict[str, Any]:
-    """The voter's parameters for the chosen configuration (a ROS 2 parameters file's `voter` entry):
+    """The voter's parameters for the chosen configuration, as a ROS 2 parameters file's entry for a
+    node named voter in any namespace (a plain `voter` key would miss a namespaced voter, silently):
     its rule, its voters, K as `ballot_depth`, the tie-break chain it was decided with and the weights
     when it has them."""
     best = selection.best
@@ -290,7 +294,7 @@ def voter_parameters(selection: Selection) -> dict[str, Any]:
         parameters["tie_break"] = ",".join(selection.tie_break)
     if best.weights:
         parameters["weights"] = ",".join(f"{t}={w:.6g}" for t, w in zip(best.techniques, best.weights))
-    return {"voter": {"ros__parameters": parameters}}
+    return {VOTER_KEY: {"ros__parameters": parameters}}
 
 
 def write_voter_parameters(path: str | Path, selection: Selection, learned_on: str, measured_on: str) -> None:
@@ -303,5 +307,6 @@ def write_voter_parameters(path: str | Path, selection: Selection, learned_on: s
               f"{selection.held_out_accuracy:.3f} (best single technique {selection.best_single[0]} "
               f"{selection.best_single[1]:.3f}, oracle {selection.oracle:.3f})",
               f"# the voter reads the first K = {best.k} ids of each ballot (ballot_depth); the technique nodes' "
-              f"top_k must be at least {best.k}"]
+              f"top_k must be at least {best.k}",
+              f"# {VOTER_KEY}: a node named voter in any namespace (rename the key for a voter named otherwise)"]
     Path(path).write_text("\n".join(header) + "\n" + yaml.safe_dump(voter_parameters(selection), sort_keys=False))
