@@ -124,3 +124,66 @@ def test_the_voter_waits_for_its_manager_and_fails_configure_on_a_bad_map(graph,
         assert manager.state("/voter") == "active" and graph.procs["voter"].poll() is None
     finally:
         recorder.close()
+
+
+def transition_by_label(manager: Manager, node: str, label: str) -> bool:
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState
+
+    return manager.call(ChangeState, f"{node}/change_state",
+                        ChangeState.Request(transition=Transition(label=label))).success
+
+
+def test_a_transition_invalid_in_the_current_state_is_refused_by_id_as_by_label(graph, tmp_path):
+    """Before: activate or configure *by id* on an active node, or activate on an unconfigured one, raised
+    RCLError 'Transition is not registered' in the service callback and ended the voter and technique."""
+    graph.voter("voter")
+    graph.technique("sad", technique="sad", reference=str(folder(tmp_path / "map", 3)))
+    graph.technique("idle", technique="sad", reference=str(folder(tmp_path / "map2", 4)), autostart=False)
+    recorder = Recorder({})
+    manager = Manager(recorder)
+    try:
+        for node in ("/voter", "/sad"):
+            recorder.wait_for(lambda: manager.state(node) == "active", 60, f"{node} active")
+            for label in ("activate", "configure"):
+                assert not manager.transition(node, label), f"{label} by id on an active {node}"
+                assert not transition_by_label(manager, node, label), f"{label} by label on an active {node}"
+            assert manager.state(node) == "active"
+        assert not manager.transition("/idle", "activate") and manager.state("/idle") == "unconfigured"
+        assert manager.transition("/idle", "configure") and manager.transition("/idle", "activate")
+        assert all(proc.poll() is None for proc in graph.procs.values())
+        assert "refusing lifecycle transition id 3: not valid in state 'active'" in graph.log("voter")
+    finally:
+        recorder.close()
+
+
+def test_run_time_parameters_take_integers_for_floats_and_file_paths_are_read_only(graph, tmp_path):
+    """Before: `set_parameters timeout=1` (an integer) was refused with 'Wrong parameter type' though
+    `-p timeout:=1` is taken at start; `record`, `calibration`, `weights` and a technique's `cache_dir`
+    could be pointed at any file by any node on the domain (record appends to it)."""
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    graph.voter("voter")
+    graph.technique("sad", technique="sad", reference=str(folder(tmp_path / "map", 3)))
+    recorder = Recorder({})
+    manager = Manager(recorder)
+
+    def set_(node: str, name: str, **value):
+        kind = ParameterType.PARAMETER_INTEGER if "integer_value" in value else ParameterType.PARAMETER_STRING
+        request = SetParameters.Request(parameters=[Parameter(name=name, value=ParameterValue(type=kind, **value))])
+        return manager.call(SetParameters, f"{node}/set_parameters", request).results[0]
+
+    try:
+        for node in ("/voter", "/sad"):
+            recorder.wait_for(lambda: manager.state(node) == "active", 60, f"{node} active")
+        assert set_("/voter", "timeout", integer_value=1).successful
+        assert set_("/sad", "max_delay", integer_value=2).successful
+        victim = tmp_path / "victim.txt"
+        for node, name in (("/voter", "record"), ("/voter", "calibration"), ("/voter", "weights"),
+                           ("/sad", "cache_dir")):
+            refused = set_(node, name, string_value=str(victim))
+            assert not refused.successful and "read-only" in refused.reason.replace("read only", "read-only"), name
+        assert not victim.exists()
+    finally:
+        recorder.close()

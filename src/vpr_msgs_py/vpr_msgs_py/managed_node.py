@@ -7,6 +7,11 @@
 - `autostart` (when the table has it): `node_main.run_node` configures and activates at start.
 - cleanup and shutdown call `close()`, which releases what configure made.
 - `warn(kind, text[, every_s])`: one warning per kind every `every_s` (WARN_EVERY_S) seconds.
+- A lifecycle transition that is not valid from the current state is refused (`ChangeState` answers
+  success false, one warning names the valid ones), whether the request names it by label or by id:
+  rclpy refuses an invalid label but raises on an invalid id, which would end the node.
+- An integer for a float parameter is taken at run time as at start (`timeout:=1`): rclpy's own type
+  check would refuse `set_parameters timeout=1` with "Wrong parameter type".
 Timers run on the steady clock (`self.steady`), so they tick with use_sim_time and no /clock.
 """
 from __future__ import annotations
@@ -16,6 +21,7 @@ from typing import Any, Callable, Sequence
 
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.parameter import Parameter
 
 from rcl_interfaces.msg import SetParametersResult
 
@@ -38,6 +44,7 @@ class ManagedNode(LifecycleNode):
         self.configured = False
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._last_warning: dict[str, float] = {}
+        self.add_pre_set_parameters_callback(self._coerce_parameters)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
 
@@ -83,6 +90,28 @@ class ManagedNode(LifecycleNode):
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.close()
         return TransitionCallbackReturn.SUCCESS
+
+    def _LifecycleNodeMixin__change_state(self, transition_id: int) -> TransitionCallbackReturn:  # noqa: N802
+        """rclpy's transition step (every ChangeState request and trigger_* goes through it), after a
+        check that `transition_id` is valid from the current state."""
+        valid = {t[0]: t[1] for t in self._state_machine.available_transitions}
+        if transition_id not in valid:
+            _, state = self._state_machine.current_state
+            choices = ", ".join(f"{label} ({i})" for i, label in sorted(valid.items())) or "none"
+            self.get_logger().warning(f"refusing lifecycle transition id {transition_id}: not valid in state "
+                                      f"{state!r} (valid there: {choices})")
+            return TransitionCallbackReturn.FAILURE
+        return LifecycleNode._LifecycleNodeMixin__change_state(self, transition_id)  # type: ignore[attr-defined]
+
+    def _coerce_parameters(self, params: list[Parameter]) -> list[Parameter]:
+        """Integers given for float parameters become floats before rclpy checks their type."""
+        coerced = []
+        for p in params:
+            param = self.table.get(p.name)
+            if (param is not None and param.kind == "float" and p.type_ == Parameter.Type.INTEGER):
+                p = Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+            coerced.append(p)
+        return coerced
 
     def _validate_parameters(self, params: list) -> SetParametersResult:
         values = dict(self.values)

@@ -32,17 +32,22 @@ COMMON_PARAMETERS: tuple[Param, ...] = (
     Param("ballot_topic", "vpr/ballots", "where ballots go (vpr_msgs/Ballot)", when="configure"),
     Param("device", "cpu", "cpu or cuda[:N], for the torch techniques", when="configure"),
     Param("cache_dir", "", "descriptor cache folder (empty: ~/.cache/vpr-ensemble/descriptors; 'none': no cache)",
-          when="configure"),
+          when="start"),
     Param("name", "", "technique name the ballots carry (empty: the technique's)", when="configure"),
     Param("autostart", True, "configure and activate at start (false: wait for a lifecycle manager)", when="start"),
 )
+
+
+# Technique parameters that name a file: read only, so that no node on the ROS domain can point a running
+# technique at another file (the map, `reference`, may be swapped by a lifecycle manager while unconfigured).
+FILE_PARAMETERS = ("weights", "matrix_path", "vocabulary")
 
 
 def own_parameters(technique: str) -> tuple[Param, ...]:
     """The technique's own parameters, with the published defaults of the registry."""
     _, defaults = registry.TECHNIQUES[technique]
     return tuple(Param(name, tuple(default) if isinstance(default, list) else default,
-                       f"{technique}'s own parameter", when="configure")
+                       f"{technique}'s own parameter", when="start" if name in FILE_PARAMETERS else "configure")
                  for name, default in defaults.items() if name != "device")
 
 

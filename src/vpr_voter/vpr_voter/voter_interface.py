@@ -52,7 +52,8 @@ VOTER_PARAMETERS: tuple[Param, ...] = (
           "first decided frame, then fixed)"),
     Param("reference_count", 0, "references in the map; ids at or beyond it are rejected (0: the map's, or "
           "learned from the first frame)", minimum=0, maximum=2**32 - 1),
-    Param("weights", "", "per-technique weights, 'hog=1.5,sad=0.5' or a YAML/JSON file", validate=_weights),
+    Param("weights", "", "per-technique weights, 'hog=1.5,sad=0.5' or a YAML/JSON file", validate=_weights,
+          when="start"),
     Param("tie_break", "total,id", "tie-break chain after the rule's score: 'total,id' or 'id'",
           validate=_tie_break),
     Param("ballot_topic", "vpr/ballots", "ballots to vote on (vpr_msgs/Ballot)", when="configure"),
@@ -80,8 +81,9 @@ VOTER_PARAMETERS: tuple[Param, ...] = (
     Param("hmm_floor", 1.0, "an unlisted place's hmm emission (the fused winner's is 1 + hmm_floor)",
           minimum=1e-9, maximum=1e6),
     Param("calibration", "", "calibration file of vpr-evaluate --calibrate: PlaceMatch.confidence becomes "
-          "P(correct) (it must hold an entry for the rule and sequence stage, and for K = ballot_depth when set)"),
-    Param("record", "", "JSON-lines file every decision is appended to (optional)", when="configure"),
+          "P(correct) (it must hold an entry for the rule and sequence stage, and for K = ballot_depth when set)",
+          when="start"),
+    Param("record", "", "JSON-lines file every decision is appended to (optional)", when="start"),
     Param("autostart", True, "configure and activate at start (false: wait for a lifecycle manager)",
           when="start"),
 )
