@@ -1,4 +1,4 @@
-"""The rule registry (`@rule`), the README's rule table drawn from it, and how the kernels are compiled."""
+"""The rule registry (`@rule`), the documented rule table drawn from it, and how the kernels are compiled."""
 from __future__ import annotations
 
 import importlib
@@ -41,10 +41,10 @@ def test_unknown_rules_and_options_are_refused_with_the_valid_ones():
         Option(3, minimum=1).encode("approval", "k", "three")
 
 
-def readme_rule_table() -> str:
-    text = (REPO / "README.md").read_text()
+def documented_rule_table() -> str:
+    text = (REPO / "docs" / "voting-rules.md").read_text()
     start = text.find("| rule | | definition | confidence | reference |")
-    assert start >= 0, "README.md has no rule table (header '| rule | | definition | confidence | reference |')"
+    assert start >= 0, "docs/voting-rules.md has no rule table (header '| rule | | definition | confidence | reference |')"
     lines = []
     for line in text[start:].splitlines():
         if not line.startswith("|"):
@@ -53,10 +53,10 @@ def readme_rule_table() -> str:
     return "\n".join(lines) + "\n"
 
 
-def test_the_readme_rule_table_is_the_registry():
-    """README.md's table of rules must be `vpr_voter.rules.markdown_table()` verbatim (same names,
-    same definitions): paste its output over the table when a rule changes."""
-    assert readme_rule_table() == markdown_table()
+def test_the_documented_rule_table_is_the_registry():
+    """docs/voting-rules.md's table of rules must be `vpr_voter.rules.markdown_table()` verbatim (same
+    names, same definitions): paste its output over the table when a rule changes."""
+    assert documented_rule_table() == markdown_table()
 
 
 def test_the_rule_table_lists_every_rule_with_its_definition():

@@ -1,5 +1,5 @@
-"""Node parameters as one table per node: declaration, descriptors, validation, `--help` and the
-README's interface section all come from it.
+"""Node parameters as one table per node: declaration, descriptors, validation, `--help` and the node
+sections of docs/ros-interface.md all come from it.
 
 A `Param` states a parameter's name, default (its type follows from it), description, range or
 choices, an optional validator, and when a change takes effect:
@@ -121,7 +121,7 @@ def help_text(table: Sequence[Param], title: str = "ROS parameters (set with --r
 
 
 def markdown_table(table: Sequence[Param]) -> str:
-    """The README's parameter table of a node."""
+    """The documented parameter table of a node (docs/ros-interface.md)."""
     lines = ["| parameter | default | accepts | takes effect | description |", "| --- | --- | --- | --- | --- |"]
     for p in table:
         lines.append(f"| `{p.name}` | `{p.default_text()}` | {p.accepts()} | {WHEN_TEXT[p.when]} | {p.description} |")

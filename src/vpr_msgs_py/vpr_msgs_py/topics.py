@@ -1,4 +1,4 @@
-"""A node's topics as data (name, type, direction, QoS, purpose), for its interface table and the README.
+"""A node's topics as data (name, type, direction, QoS, purpose), for its interface table in docs/ros-interface.md.
 
 Node topics are relative names (`vpr/ballots`), so `-r __ns:=/robot1` moves a whole ensemble and
 remapping works; only `/diagnostics` is global, as ROS tools expect. In the root namespace they

@@ -1,7 +1,7 @@
 """The voter node's ROS interface as data: its parameters, its topics and its diagnostics.
 
-The node declares exactly these parameters (descriptors, ranges, `--help`), and the README's
-"ROS 2 interface" section is checked against these tables by a test.
+The node declares exactly these parameters (descriptors, ranges, `--help`), and the node sections of
+docs/ros-interface.md are checked against these tables by a test.
 """
 from __future__ import annotations
 

@@ -28,7 +28,7 @@ def get_rule(name: str) -> Rule:
 
 
 def markdown_table() -> str:
-    """The README's table of the registered rules (see `registry.markdown_table`)."""
+    """The table of the registered rules in docs/voting-rules.md (see `registry.markdown_table`)."""
     return _markdown_table(RULES)
 
 

@@ -87,7 +87,7 @@ def rule(name: str, *, confidence: str, reference: str, paper: bool = False,
 
 
 def markdown_table(rules: dict[str, Rule]) -> str:
-    """The README's table of rules: name, whether the paper uses it, definition (with its options),
+    """The table of rules in docs/voting-rules.md: name, whether the paper uses it, definition (with its options),
     confidence, reference."""
     lines = ["| rule | | definition | confidence | reference |", "| --- | --- | --- | --- | --- |"]
     for r in rules.values():
