@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vpr_msgs_py.numeric_pickle import load_npy
 from vpr_technique_nodes.cohog import CoHog
 from vpr_technique_nodes.technique import Query
 
@@ -37,7 +38,7 @@ def corridor() -> tuple[list, list, list[set[int]]]:
 def nordland(step: int) -> tuple[list, list, list[set[int]]]:
     import cv2
 
-    rows = np.load(NORDLAND / "ground_truth_new.npy", allow_pickle=True)
+    rows = load_npy(NORDLAND / "ground_truth_new.npy")
     refs = [cv2.imread(str(NORDLAND / "ref" / f"{i}.jpg")) for i in range(len(rows))]
     picked = range(0, len(rows), step)
     queries = [cv2.imread(str(NORDLAND / "query" / f"{i}.jpg")) for i in picked]

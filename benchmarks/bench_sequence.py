@@ -49,6 +49,7 @@ from typing import Sequence
 
 import numpy as np
 
+from vpr_msgs_py.numeric_pickle import load_npy
 from vpr_voter.calibration import batch_evidence, fit_calibration, reliability, split_frames
 from vpr_voter.evaluation.ballots import load_ballot_bags
 from vpr_voter.evaluation.metrics import correct_matches, oracle_bound
@@ -166,7 +167,7 @@ def nordland(development: bool, limits: bool = False, with_cohog: bool = False) 
     from vpr_technique_nodes.technique import top_k
 
     queries, references = nordland_images(NORDLAND / "query"), nordland_images(NORDLAND / "ref")
-    gt = np.load(NORDLAND / "ground_truth_new.npy", allow_pickle=True)
+    gt = load_npy(NORDLAND / "ground_truth_new.npy")
     truth = [set(int(i) for i in row[1]) for row in gt]
     similarities, ids, scores = [], [], []
     for name in ("hog", "sad"):

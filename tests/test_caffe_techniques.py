@@ -642,7 +642,7 @@ def test_vocabulary_pickle_builds_no_other_objects(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     path = tmp_path / "evil.pkl"
     path.write_bytes(pickle.dumps({400: {256: {"conv3": Exploit()}}}, protocol=2))
-    with pytest.raises(TechniqueError, match=r"refusing to build (posix|os|nt)\.system"):
+    with pytest.raises(TechniqueError, match=r"holds a pickled object of type (posix|os|nt)\.system"):
         load_vocabulary(path, 400, 256)
     assert not (tmp_path / "pwned").exists()
 

@@ -2,7 +2,10 @@
 and the bag layout that plays without idle gaps."""
 from __future__ import annotations
 
+import errno
+import os
 import shutil
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -119,7 +122,7 @@ def test_an_existing_output_is_refused_and_left_as_it_was(tmp_path, capsys):
     assert [p.name for p in out.iterdir()] == ["mine.txt"]
 
 
-def test_a_failure_while_writing_leaves_nothing_behind(tmp_path, monkeypatch):
+def test_a_full_disk_while_writing_is_one_line_and_leaves_nothing_behind(tmp_path, monkeypatch, capsys):
     from vpr_msgs_py.bags import BagWriter
 
     dataset = small_dataset(tmp_path, [f"{i}.jpg" for i in range(6)])
@@ -128,14 +131,59 @@ def test_a_failure_while_writing_leaves_nothing_behind(tmp_path, monkeypatch):
     def failing(self, *args):
         written.append(args[0])
         if len(written) == 8:
-            raise OSError("disk full")
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
         return original(self, *args)
 
     monkeypatch.setattr(BagWriter, "write", failing)
     out = tmp_path / "deep" / "out"
-    with pytest.raises(OSError, match="disk full"):
-        import_main(["dataset", str(dataset), str(out)])
+    assert import_main(["dataset", str(dataset), str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"cannot write {out}: no space left in {out.parent}" in err and len(err.strip().splitlines()) == 1
     assert len(written) == 8 and not (tmp_path / "deep").exists()
+
+
+def test_a_full_tmpfs_is_one_line_and_leaves_nothing_behind(tmp_path, capsys):
+    if os.geteuid() != 0:
+        pytest.skip("mounting a tmpfs needs root")
+    dataset = small_dataset(tmp_path, [f"{i}.jpg" for i in range(12)])
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(disk)], capture_output=True).returncode:
+        pytest.skip("cannot mount a tmpfs here (no CAP_SYS_ADMIN)")
+    try:
+        assert sum(p.stat().st_size for p in dataset.rglob("*.jpg")) > 64 * 1024  # it cannot fit
+        out = disk / "out"
+        assert import_main(["dataset", str(dataset), str(out)]) == 2
+        err = capsys.readouterr().err
+        assert f"cannot write {out}: no space left in {disk}" in err and len(err.strip().splitlines()) == 1
+        assert list(disk.iterdir()) == []
+    finally:
+        subprocess.run(["umount", "--lazy", str(disk)], check=True)  # even while a failed run holds a file open
+
+
+@pytest.mark.parametrize("names", [["9.750.jpg", "12.250.jpg", "12.500.jpg", "100.125.jpg"],
+                                   ["1.9.jpg", "1.95.jpg", "2.05.jpg", "10.5.jpg"]])
+def test_decimal_names_are_ordered_as_decimals_so_each_query_meets_its_own_ground_truth(tmp_path, names):
+    """SEC.NANOSEC names: text order and the order of their last integer (750, 250, 500, 125) both differ."""
+    assert sorted(names) != names and sorted(names, key=lambda n: int(n.split(".")[1])) != names
+    dataset = small_dataset(tmp_path, names)  # listed in decimal order: query i is names[i], truth row i = [i]
+    assert import_main(["dataset", str(dataset), str(tmp_path / "out")]) == 0
+    contents = bag_contents(tmp_path / "out")
+    queries = [bytes(m.data) for _, m in sorted(contents[QUERY_COMPRESSED_TOPIC], key=lambda x: x[0])]
+    references = {m.reference_id: bytes(m.compressed_image.data) for _, m in contents[REFERENCE_TOPIC]}
+    for i, name in enumerate(names):
+        assert queries[i] == (dataset / "query" / name).read_bytes(), name
+        assert references[i] == (dataset / "ref" / name).read_bytes(), name
+
+
+def test_names_whose_decimal_and_stamp_orders_differ_are_refused(tmp_path, capsys):
+    """12.5 vs 12.25: as decimals 12.25 < 12.5, as SEC.NANOSEC 12 s + 5 ns < 12 s + 25 ns; no guess."""
+    dataset = small_dataset(tmp_path, ["12.25.jpg", "12.5.jpg", "13.0.jpg"])
+    out = tmp_path / "out"
+    assert import_main(["dataset", str(dataset), str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"{dataset / 'query'}: 12.25.jpg and 12.5.jpg are ordered one way as decimals" in err
+    assert "zero-pad" in err and len(err.strip().splitlines()) == 1 and nothing_written(out)
 
 
 def test_the_raw_layout_stores_images_and_the_player_reads_both(tmp_path):

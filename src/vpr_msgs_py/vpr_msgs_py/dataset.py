@@ -28,6 +28,7 @@ Layouts (each plays with `ros2 bag play` without idle gaps):
 from __future__ import annotations
 
 import re
+from decimal import Decimal
 from typing import Iterable
 
 QUERY_TOPIC = "/vpr/query/image"
@@ -63,18 +64,31 @@ def reference_stamp_ns(index: int, count: int) -> int:
     return QUERY_START_NS - (int(count) - int(index)) * REFERENCE_PERIOD_NS
 
 
-_DIGITS = re.compile(r"\d+")
+_NUMBER = re.compile(r"(?<![\d.])\d+\.\d+(?![\d.])|\d+")  # a decimal INT.FRAC (not part of 1.2.3), or an integer
 
 
 def image_order(names: Iterable[str]) -> tuple[list[str], bool]:
     """File names in natural order, and whether that order was possible.
 
-    Natural order sorts by the last integer in a name's stem (VPR-Bench's `int(stem)` for `0.jpg ...
-    999.jpg`; `image_12.png` -> 12), ties by the name. When some name holds no integer the names keep
-    text order and the second value is False (callers say so: the order may not be the recording's).
+    Natural order sorts by the last number in a name's stem, ties by the name: an integer (VPR-Bench's
+    `int(stem)` for `0.jpg ... 999.jpg`; `image_12.png` -> 12) or a decimal INT.FRAC, compared as a
+    decimal (`12.25.jpg` before `12.5.jpg`). Names like SEC.NANOSEC whose fractions differ in length
+    are ambiguous: when their order as decimals differs from their order as (SEC, NANOSEC) integer
+    pairs (12.5 s vs 12 s + 5 ns), ValueError names two such names, never a guess. When some name holds
+    no number the names keep text order and the second value is False (callers say so: the order may
+    not be the recording's).
     """
     names = list(names)
-    numbers = [_DIGITS.findall(name.rsplit(".", 1)[0]) for name in names]
+    numbers = [_NUMBER.findall(name.rsplit(".", 1)[0]) for name in names]
     if not all(numbers):
         return sorted(names), False
-    return [name for _, name in sorted((int(found[-1]), name) for found, name in zip(numbers, names))], True
+    last = [found[-1] for found in numbers]
+    by_decimal = [name for _, name in sorted((Decimal(n), name) for n, name in zip(last, names))]
+    by_stamp = [name for _, name in sorted((tuple(int(p) for p in n.split(".")) + (0,), name)
+                                           for n, name in zip(last, names))]
+    if by_decimal != by_stamp:
+        first, second = next((a, b) for a, b in zip(by_decimal, by_stamp) if a != b)
+        raise ValueError(f"{first} and {second} are ordered one way as decimals and the other way as SEC.NANOSEC "
+                         "stamps (their fractions differ in length); zero-pad every fraction to the same number of "
+                         "digits (e.g. 12.000000005) so that the order is certain")
+    return by_decimal, True

@@ -16,6 +16,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from vpr_msgs_py.dataset import query_index
+from vpr_msgs_py.numeric_pickle import RefusedPickle, load_npy
 from vpr_technique_nodes.technique import Query, Ranking, Technique, TechniqueError, top_k
 
 
@@ -46,13 +47,16 @@ def load_ballots_matrix(path: Path, label: str) -> np.ndarray:
 
 
 def load_vpr_bench_matrix(path: str | Path) -> np.ndarray:
-    """The (queries, references) similarity matrix of a VPR-Bench precomputed file."""
+    """The (queries, references) similarity matrix of a VPR-Bench precomputed file (read by
+    `vpr_msgs_py.numeric_pickle.load_npy`: arrays of numbers only, no code of the file is run)."""
     path = Path(path)
     if not path.is_file():
         raise TechniqueError(f"precomputed: no file {path}; name a VPR-Bench precomputed_data_corrected.npy")
     try:
-        data = np.load(path, allow_pickle=True, encoding="latin1")
+        data = load_npy(path)
         matrix = np.asarray(data[3], dtype=np.float32)
+    except RefusedPickle as error:
+        raise TechniqueError(f"precomputed: {error}; name a VPR-Bench precomputed_data_corrected.npy") from error
     except Exception as error:  # noqa: BLE001 - any unreadable file gets the same advice
         raise TechniqueError(f"precomputed: cannot read {path} as a VPR-Bench precomputed file: {error}") from error
     if matrix.ndim != 2 or np.isnan(matrix).any():

@@ -40,7 +40,10 @@ def load_reference(source: str | Path, name: str = "") -> ReferenceSet:
         return ReferenceSet(found.reference_set, found.images, found.poses)
     if not path.is_dir():
         raise TechniqueError(f"reference {path} is neither a dataset bag nor a folder of images")
-    names, _ = image_order(p.name for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    try:
+        names, _ = image_order(p.name for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    except ValueError as error:
+        raise TechniqueError(f"reference folder {path}: {error}") from error
     if not names:
         raise TechniqueError(f"reference folder {path} holds no images ({', '.join(IMAGE_SUFFIXES)})")
     images = []

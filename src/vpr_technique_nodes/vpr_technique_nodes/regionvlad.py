@@ -22,18 +22,19 @@ conv3):
 The vocabulary is VPR-Bench's Vocabulary_400_Protocol2.pkl (VPR_Techniques/RegionVLAD/Vocabulary/): a
 pickled dict vocabulary[N][V]["conv3"] of scikit-learn KMeans objects. `load_vocabulary` reads it
 without scikit-learn, through an unpickler that builds nothing but numpy arrays, containers and a
-plain stand-in for the estimator (any other class is refused), and keeps `cluster_centers_`; a .npy
+plain stand-in for the estimator (`VocabularyUnpickler`: `vpr_msgs_py.numeric_pickle`'s allow-list, widened;
+any other class is refused), and keeps `cluster_centers_`; a .npy
 array (words x channels) of the centres is accepted as well.
 """
 from __future__ import annotations
 
-import pickle
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from vpr_msgs_py.numeric_pickle import NumericUnpickler, RefusedPickle
 from vpr_technique_nodes.caffe_input import mean_for_input, transformer_input
 from vpr_technique_nodes.caffe_nets import state_shapes
 from vpr_technique_nodes.caffe_technique import VPR_BENCH, CaffeTechnique
@@ -135,38 +136,20 @@ class EstimatorState:
             self.__dict__.update(state)
 
 
-def _numpy(module: str, name: str):
-    import importlib
+class VocabularyUnpickler(NumericUnpickler):
+    """`NumericUnpickler`'s numpy arrays, and what a vocabulary holds besides (module docstring): scikit-learn
+    estimators as `EstimatorState`s, Python 2's containers and numbers; any other global is refused."""
 
-    for candidate in (module.replace("numpy.core", "numpy._core"), module):
-        try:
-            return getattr(importlib.import_module(candidate), name)
-        except (ImportError, AttributeError):
-            continue
-    raise pickle.UnpicklingError(f"numpy has no {module}.{name}")
-
-
-class VocabularyUnpickler(pickle.Unpickler):
-    """Builds numpy arrays, containers and `EstimatorState`s only (module docstring)."""
-
-    NUMPY = {("numpy.core.multiarray", "_reconstruct"), ("numpy._core.multiarray", "_reconstruct"),
-             ("numpy.core.multiarray", "scalar"), ("numpy._core.multiarray", "scalar"),
-             ("numpy", "ndarray"), ("numpy", "dtype")}
+    READS = "only numpy arrays, containers, numbers and scikit-learn estimators are read from a vocabulary"
     BUILTINS = {"object", "list", "dict", "set", "frozenset", "tuple", "int", "float", "bool", "str", "bytes"}
 
-    def find_class(self, module: str, name: str):
-        if (module, name) in self.NUMPY:
-            return _numpy(module, name)
+    def allowed(self, module: str, name: str) -> Any | None:
         if module.split(".")[0] == "sklearn":
             return EstimatorState
-        if module in ("collections",) and name in ("defaultdict", "OrderedDict"):
+        if module == "collections" and name in ("defaultdict", "OrderedDict"):
             import collections
 
             return getattr(collections, name)
-        if module == "_codecs" and name == "encode":  # how Python 3 writes bytes at protocol 2 (VPR-Bench's file)
-            import codecs
-
-            return codecs.encode
         if module in ("copy_reg", "copyreg") and name == "_reconstructor":
             import copyreg
 
@@ -175,8 +158,7 @@ class VocabularyUnpickler(pickle.Unpickler):
             import builtins
 
             return getattr(builtins, name)
-        raise pickle.UnpicklingError(f"refusing to build {module}.{name}: a vocabulary holds numpy arrays and "
-                                     f"scikit-learn estimators only")
+        return super().allowed(module, name)
 
 
 def load_vocabulary(path: str | Path, regions: int, words: int, layer: str = LAYER) -> np.ndarray:
@@ -195,7 +177,9 @@ def load_vocabulary(path: str | Path, regions: int, words: int, layer: str = LAY
     else:
         try:
             with open(path, "rb") as f:
-                vocabulary = VocabularyUnpickler(f, encoding="latin1").load()
+                vocabulary = VocabularyUnpickler(f, path, encoding="latin1").load()
+        except RefusedPickle as error:
+            raise TechniqueError(f"regionvlad: {error} ({VOCABULARY_ADVICE})") from error
         except Exception as error:  # noqa: BLE001 - any unreadable pickle gets the same advice
             raise TechniqueError(f"regionvlad: cannot read {path} as a VPR-Bench vocabulary: {error}") from error
         try:

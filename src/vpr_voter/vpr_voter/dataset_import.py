@@ -14,7 +14,10 @@
         VPR-Bench similarity matrices -> one vpr_msgs/Ballot per technique per query (same stamps as
         the dataset bag's queries)
 
-Every import checks its input first and writes atomically: on any error nothing is written.
+Every import checks its input first and writes atomically: on any error (a full disk included) nothing is
+written and the error is one line; a staging folder left by a killed import is removed by the next import
+into the same output (`importers.output`). Pickled .npy files are read as arrays of numbers only
+(`vpr_msgs_py.numeric_pickle`): no code a file names is run.
 """
 from __future__ import annotations
 
@@ -51,7 +54,8 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--gt-radius", type=float, default=None, metavar="R", help="with --map: correct within R metres")
     r.add_argument("--gt-angle", type=float, default=None, metavar="DEG", help="with --map: and within DEG degrees of heading")
     f = sub.add_parser("folder", help="image folder (+ poses CSV) -> map bag")
-    f.add_argument("folder", type=Path, help="a folder of .jpg/.png images, numbered by the integer in their names")
+    f.add_argument("folder", type=Path,
+                   help="a folder of .jpg/.png images, numbered by the last integer or decimal in their names")
     f.add_argument("out", type=Path, help="the map bag to write (a new folder)")
     f.add_argument("--poses", type=Path, default=None, help="CSV: name,x,y,yaw or name,x,y,z,qx,qy,qz,qw")
     f.add_argument("--name", default="", help="the map's name (default: the folder's name)")

@@ -1,6 +1,6 @@
 """A folder of images, with an optional CSV of their poses, into a map bag.
 
-Images are numbered in natural order (the integer in their names, `files.image_files`). The CSV has one
+Images are numbered in natural order (the last integer or decimal in their names, `files.image_files`). The CSV has one
 row per image, `name,x,y,yaw` (metres, radians: a planar pose) or `name,x,y,z,qx,qy,qz,qw` (normalised); a header
 row, blank lines and `#` comments are skipped. Every row must name an image of the folder and every
 image must have a row.

@@ -14,6 +14,7 @@ from vpr_msgs_py.bags import BagWriter
 from vpr_msgs_py.dataset import (BALLOT_TOPIC, GROUND_TRUTH_TOPIC, QUERY_COMPRESSED_TOPIC, QUERY_TOPIC,
                                  REFERENCE_TOPIC, query_stamp_ns, reference_stamp_ns)
 from vpr_msgs_py.images import encode_rgb8
+from vpr_msgs_py.numeric_pickle import RefusedPickle, load_npy
 from vpr_voter.importers import messages
 from vpr_voter.importers.errors import DatasetImportError, ImportSummary
 from vpr_voter.importers.files import decoded, image_files, image_format
@@ -21,10 +22,13 @@ from vpr_voter.importers.output import check_new_output, staged_bag
 
 
 def load_ground_truth(path: Path) -> list[list[int]]:
-    """Per query, the correct reference ids of a VPR-Bench ground_truth_new.npy."""
+    """Per query, the correct reference ids of a VPR-Bench ground_truth_new.npy (read by
+    `vpr_msgs_py.numeric_pickle.load_npy`: arrays of numbers only, no code of the file is run)."""
     try:
-        rows = np.load(path, allow_pickle=True, encoding="latin1")
+        rows = load_npy(path)
         return [[int(i) for i in np.atleast_1d(row[1])] for row in rows]
+    except RefusedPickle as error:
+        raise DatasetImportError(f"{error}; that is not a VPR-Bench ground truth") from error
     except Exception as error:  # noqa: BLE001 - any unreadable file gets the same advice
         raise DatasetImportError(f"cannot read ground truth {path}: {error}") from error
 
