@@ -177,3 +177,70 @@ def test_calibration_removes_condorcets_confident_mistakes_on_corridor(k):
     confident_mistakes_after = int(np.sum((probability >= 0.95) & ~correct[held]))
     assert confident_mistakes_before >= 5
     assert confident_mistakes_after < confident_mistakes_before / 2
+
+
+HEAD = {"format": "vpr-ensemble calibration 1"}
+LOGISTIC = {"method": "logistic", "features": ["margin"], "coefficients": [1.0], "intercept": 0.0}
+ISOTONIC = {"method": "isotonic", "features": ["margin"], "x": [0.0, 1.0], "y": [0.2, 0.8]}
+
+
+@pytest.mark.parametrize("entry, problem", [
+    ({"method": "constant", "features": [], "probability": 7.5}, "probability must be a number in [0, 1]"),
+    ({"method": "constant", "features": [], "probability": float("nan")}, "probability must be a number in [0, 1]"),
+    ({"method": "constant", "features": [], "probability": True}, "probability must be a number in [0, 1]"),
+    ({**LOGISTIC, "coefficients": [float("nan")]}, "coefficients must be finite numbers"),
+    ({**LOGISTIC, "intercept": float("inf")}, "intercept must be a finite number"),
+    ({**ISOTONIC, "y": [0.2, 1.5]}, "y must be numbers in [0, 1]"),
+    ({**ISOTONIC, "x": [0.0, float("nan")]}, "x must be finite numbers"),
+    ({**ISOTONIC, "y": [0.8, 0.2]}, "y must be non-decreasing"),
+    ({**LOGISTIC, "features": ["margin", "margin"], "coefficients": [1.0, 1.0]}, "a feature appears twice"),
+    ({**LOGISTIC, "k": -1}, "k must be a non-negative integer"),
+    ({**LOGISTIC, "k": 2.5}, "k must be a non-negative integer"),
+])
+def test_a_calibration_that_would_publish_a_confidence_outside_0_1_is_refused(tmp_path, entry, problem):
+    """Before: probability 7.5 or a NaN coefficient was loaded, and PlaceMatch.confidence became 7.5 or NaN."""
+    path = tmp_path / "c.json"
+    path.write_text(json.dumps({**HEAD, "calibrations": [entry]}))  # NaN and Infinity as Python's json writes them
+    with pytest.raises(CalibrationError) as error:
+        load_calibration(path)
+    assert f"{path} entry 0" in str(error.value) and problem in str(error.value), str(error.value)
+
+
+def test_the_voter_refuses_such_a_calibration_at_start_and_at_run_time(tmp_path):
+    from vpr_voter.voter_core import voting_settings
+    from vpr_voter.voter_interface import VOTER_PARAMETERS
+
+    path = tmp_path / "c.json"
+    path.write_text(json.dumps({**HEAD, "calibrations": [{"method": "constant", "features": [], "probability": 7.5,
+                                                          "rule": "condorcet", "sequence": "none"}]}))
+    values = {p.name: (list(p.default) if p.kind == "str_list" else p.default) for p in VOTER_PARAMETERS}
+    with pytest.raises(ValueError, match="probability must be a number in"):  # check_values and configure call it
+        voting_settings({**values, "calibration": str(path)})
+
+
+@pytest.mark.parametrize("entry", [
+    {"method": "hunter2-SECRET", "features": []},
+    {"method": "logistic", "features": ["hunter2-SECRET"], "coefficients": [1.0], "intercept": 0.0},
+    {"method": "logistic", "features": ["margin"], "coefficients": ["hunter2-SECRET"], "intercept": 0.0},
+    {"method": "constant", "features": [], "probability": "hunter2-SECRET"},
+    {"method": "isotonic", "features": ["margin"], "x": ["hunter2-SECRET"], "y": [0.5]},
+    {"method": "logistic", "features": "hunter2-SECRET", "coefficients": [1.0], "intercept": 0.0},
+    {"method": "logistic", "features": ["margin"], "coefficients": [1.0], "intercept": 0.0, "k": "hunter2-SECRET"},
+])
+def test_a_refused_calibration_entry_is_named_never_quoted(tmp_path, entry):
+    """Before: "malformed entry (ValueError(\"could not convert string to float: 'hunter2-SECRET'\"))" and
+    "unknown evidence ['hunter2-SECRET']" quoted the file back to whoever set the parameter."""
+    path = tmp_path / "c.json"
+    path.write_text(json.dumps({**HEAD, "calibrations": [entry]}))
+    with pytest.raises(CalibrationError) as error:
+        load_calibration(path)
+    assert f"{path} entry 0" in str(error.value) and "hunter2" not in str(error.value), str(error.value)
+
+
+def test_a_file_that_is_no_calibration_is_named_never_quoted(tmp_path):
+    for name, content in (("secret.yaml", b"db_password: hunter2-SECRET\n"), ("binary.json", b"\xff\xfehunter2"),
+                          ("other.json", b'{"format": "hunter2-SECRET"}')):
+        (tmp_path / name).write_bytes(content)
+        with pytest.raises(CalibrationError) as error:
+            load_calibration(tmp_path / name)
+        assert str(tmp_path / name) in str(error.value) and "hunter2" not in str(error.value), str(error.value)

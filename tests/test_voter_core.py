@@ -227,3 +227,93 @@ def test_calibrated_frames_whose_ballots_are_longer_than_the_calibrations_k_are_
         assert dict(decisions.values)["beyond_calibration"] == str(beyond)
         assert (decisions.level == "WARN") == bool(beyond)
         diagnostics = VoterDiagnostics("/voter")
+
+
+def unsized(stamp, technique, ids):
+    """A ballot that states no reference_count (a technique that does not know its map's size)."""
+    return BallotData(stamp, technique, "corridor/ref", np.array(ids, dtype=np.int64), np.linspace(1, 0.5, len(ids)))
+
+
+def test_the_hmm_without_a_reference_count_refuses_its_frames_until_the_count_is_known():
+    """Before: sequence:=hmm with neither reference nor reference_count, and ballots stating no count, raised
+    ValueError on the first frame, which killed the voter."""
+    from vpr_voter.result import NO_DECISION
+    from vpr_voter.sequence import SequenceSettings
+
+    settings = VotingSettings(rule="borda", sequence=SequenceSettings("hmm"))
+    core = VoterCore(SyncConfig(voters=("hog", "sad")), settings)
+    core.add(unsized(5, "hog", [3, 4]), 0.0)
+    [refused] = core.add(unsized(5, "sad", [3, 5]), 0.0)
+    assert refused.winner == NO_DECISION and refused.confidence == 0.0 and refused.pose is None
+    assert refused.sequence is None and refused.sequence_name == "" and refused.result.winner == 3  # the rule's, shown
+    assert core.counts["sequence_refused"] == 1
+    core.configure(SyncConfig(voters=("hog", "sad"), reference_count=100), settings)  # set at run time
+    core.add(unsized(6, "hog", [3, 4]), 1.0)
+    [decided] = core.add(unsized(6, "sad", [3, 5]), 1.0)
+    assert decided.sequence_name == "hmm" and decided.winner == 3 and core.counts["sequence_refused"] == 1
+
+
+@pytest.mark.parametrize("sequence", ["none", "path", "hmm"])
+def test_a_frame_every_technique_abstained_on_gets_no_outcome(sequence):
+    """Before: a frame of empty ballots reaching the core got the sequence stage's winner from earlier frames,
+    with a confidence and a pose (path, hmm), or an outcome without a decision (none); a frame of no ballots
+    raised VotingInputError."""
+    from vpr_voter.sequence import SequenceSettings
+    from vpr_voter.synchroniser import Decision
+
+    poses = [(float(i), 0.0, 0.0, 0.0, 0.0, 0.0, 1.0) for i in range(100)]
+    core = VoterCore(SyncConfig(voters=("hog", "sad"), reference_count=100),
+                     VotingSettings(rule="borda", sequence=SequenceSettings(sequence)), poses)
+    for stamp in range(3):
+        assert len(core.add(ballot(stamp, "hog", [stamp + 5, stamp + 6]), 0.0) +
+                   core.add(ballot(stamp, "sad", [stamp + 5, stamp + 7]), 0.0)) == 1
+    assert core.add(ballot(10, "hog", []), 1.0) + core.add(ballot(10, "sad", []), 1.0) + core.poll(5.0) == []
+    empty = Decision(11, "corridor/ref", (ballot(11, "hog", []), ballot(11, "sad", [])), (), (), 5.0, 5.0, True)
+    assert core.decide(empty) is None
+    assert core.decide(Decision(12, "corridor/ref", (), (), ("hog", "sad"), 5.0, 5.0, True)) is None
+    assert core.counts["abstained_frames"] == 2
+
+
+def test_the_record_file_on_a_full_disk_stops_recording_once_and_the_voter_goes_on(tmp_path):
+    """Before: record:=FILE on a full disk raised OSError (No space left on device) at a write: the voter died."""
+    from vpr_voter.voter_core import Recorder
+
+    core = VoterCore(SyncConfig(voters=("hog",)), VotingSettings(rule="plurality"))
+    outcomes = [o for stamp in range(3) for o in core.add(ballot(stamp, "hog", [stamp + 1]), 0.0)]
+    full = Recorder("/dev/full")  # every write to it fails with ENOSPC
+    warnings = [full.write(o) for o in outcomes]
+    assert "/dev/full" in warnings[0] and "no space left" in warnings[0] and warnings[1:] == ["", ""]
+    assert full.unrecorded == 3
+    full.close()
+    good = Recorder(tmp_path / "decisions.jsonl")
+    assert [good.write(o) for o in outcomes] == ["", "", ""] and good.unrecorded == 0
+    good.close()
+    lines = (tmp_path / "decisions.jsonl").read_text().splitlines()
+    assert [json.loads(line)["winner"] for line in lines] == [1, 2, 3]
+    with pytest.raises(ValueError, match=r"record .*missing.*cannot open"):
+        Recorder(tmp_path / "missing" / "decisions.jsonl")
+
+
+def test_any_node_may_vote_without_voters_and_the_warning_says_how_to_restrict_it():
+    from vpr_voter.voter_core import open_voting_warning
+
+    warning = open_voting_warning({**DEFAULTS, "voters": []})
+    assert "any node on the domain may vote" in warning and "-p voters:=[hog,sad]" in warning
+    assert open_voting_warning({**DEFAULTS, "voters": ["hog"]}) == ""
+
+
+def test_a_damaged_map_bag_is_named_without_quoting_its_files(tmp_path):
+    """Before: reference:=BAG with a damaged metadata.yaml answered with the file's lines (rosbags quotes them)."""
+    from vpr_voter.voter_core import read_map
+
+    bag = tmp_path / "map"
+    bag.mkdir()
+    (bag / "metadata.yaml").write_text("a: [db_password\n  token: hunter2-SECRET\n")
+    (bag / "map.mcap").write_bytes(b"")
+    with pytest.raises(ValueError) as error:
+        read_map(str(bag))
+    message = str(error.value)
+    assert str(bag) in message and "line 2" in message and "\n" not in message
+    assert "hunter2" not in message and "db_password" not in message
+    with pytest.raises(ValueError, match="is not a rosbag2 bag"):
+        read_map(str(tmp_path / "nothing"))

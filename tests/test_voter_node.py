@@ -299,3 +299,59 @@ def test_the_chosen_ensembles_file_applies_to_a_voter_in_a_namespace(graph, tmp_
     while "configured:" not in graph.log("voter") and time.monotonic() < deadline:
         time.sleep(0.2)
     assert "configured: borda" in graph.log("voter")  # a plain `voter` key left /robot1/voter at condorcet
+
+
+def set_parameter(feeder, node: str, name: str, value):
+    """Set one parameter of `node` through its set_parameters service; the SetParametersResult."""
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    client = feeder.recorder.node.create_client(SetParameters, f"/{node}/set_parameters")
+    assert client.wait_for_service(timeout_sec=20)
+    kind, field = {str: (ParameterType.PARAMETER_STRING, "string_value"),
+                   int: (ParameterType.PARAMETER_INTEGER, "integer_value")}[type(value)]
+    future = client.call_async(SetParameters.Request(parameters=[
+        Parameter(name=name, value=ParameterValue(type=kind, **{field: value}))]))
+    feeder.recorder.wait_for(future.done, 10, f"set {name}")
+    return future.result().results[0]
+
+
+def test_a_full_disk_stops_the_recording_not_the_voter_and_an_abstained_frame_gets_no_match(graph, feeder):
+    """Before: record:=FILE on a full disk killed the voter at a write (OSError: No space left on device); a
+    voter without `voters` let any node on the domain vote without a word."""
+    graph.voter("voter", record="/dev/full", timeout=0.3)  # /dev/full: every write fails with ENOSPC
+    feeder.wait_for_voter()
+    abstained = START + 2 * S // 10
+    for i in range(5):
+        for technique in ("hog", "sad"):
+            feeder.ballot(START + i * S // 10, technique, ids=() if i == 2 else (1, 2, 3))
+    feeder.recorder.wait_for(lambda: any(values(s).get("unrecorded") == "4" for s in feeder.statuses(": decisions")),
+                             30, "four unrecorded decisions on /diagnostics")
+    assert graph.procs["voter"].poll() is None
+    assert sorted(stamps_of(feeder.matches())) == [START + i * S // 10 for i in (0, 1, 3, 4)]  # none for `abstained`
+    assert abstained not in stamps_of(feeder.matches())
+    log = graph.log("voter").splitlines()
+    full = [line for line in log if "no space left" in line]
+    assert len(full) == 1 and "/dev/full" in full[0] and "Traceback" not in graph.log("voter")
+    open_voting = [line for line in log if "any node on the domain may vote" in line]
+    assert len(open_voting) == 1 and "-p voters:=[hog,sad]" in open_voting[0]
+
+
+def test_the_hmm_without_a_reference_count_refuses_frames_until_the_count_is_set(graph, feeder):
+    """Before: sequence:=hmm without reference or reference_count, ballots stating no count, killed the voter on
+    its first frame (ValueError in the ballot callback)."""
+    graph.voter("voter", voters=["hog", "sad"], timeout=1.0, sequence="hmm")
+    feeder.wait_for_voter()
+    assert "any node on the domain may vote" not in graph.log("voter")
+    for technique in ("hog", "sad"):
+        feeder.ballot(START, technique, reference_count=0)
+    feeder.recorder.wait_for(lambda: feeder.matches(), 20, "the first frame's PlaceMatch")
+    [refused] = feeder.matches()
+    assert refused.reference_id == -1 and refused.sequence == "" and refused.confidence == 0.0
+    assert graph.procs["voter"].poll() is None and "needs the reference count" in graph.log("voter")
+    assert set_parameter(feeder, "voter", "reference_count", 111).successful
+    for technique in ("hog", "sad"):
+        feeder.ballot(START + S // 10, technique, reference_count=0)
+    feeder.recorder.wait_for(lambda: len(feeder.matches()) >= 2, 20, "the second frame's PlaceMatch")
+    decided = feeder.matches()[1]
+    assert decided.sequence == "hmm" and decided.reference_id == decided.sequence_ranking[0] >= 0

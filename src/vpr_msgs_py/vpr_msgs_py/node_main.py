@@ -30,7 +30,8 @@ def run_node(create: Callable[[], object], prog: str, description: str, help_tex
     """Parse --help, then create the node, autostart it when it asks for that, and spin it.
 
     `create()` may raise NodeStartError or a ValueError (ParameterError) naming the problem. A managed
-    node exposes `autostart` (bool) and `start_failure` (the reason a transition failed, or "")."""
+    node exposes `autostart` (bool) and `start_failure` (the reason a transition failed, already logged
+    as its one FATAL line, or "")."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.utilities import remove_ros_args
@@ -56,8 +57,10 @@ def run_node(create: Callable[[], object], prog: str, description: str, help_tex
                     if not rclpy.ok():  # Ctrl-C while configuring (e.g. while rules compile): a clean stop
                         return 0
                     raise
-                if not succeeded:
-                    return fatal(prog, getattr(node, "start_failure", "") or "the node failed to start")
+                if not succeeded:  # a managed node's fail_start logged the reason already: once is enough
+                    if getattr(node, "start_failure", ""):
+                        return EXIT_BAD_INPUT
+                    return fatal(prog, "the node failed to start")
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

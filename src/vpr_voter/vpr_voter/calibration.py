@@ -86,6 +86,12 @@ def batch_evidence(result: BatchResult, ids: np.ndarray, sequence: Any | None = 
 
 # ---- the map ----
 
+def _is_number(value: Any, low: float = -math.inf, high: float = math.inf) -> bool:
+    """A JSON number (not a boolean), finite, in [low, high]."""
+    return (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+            and low <= value <= high)
+
+
 @dataclass(frozen=True)
 class Calibration:
     """A learned map from evidence to P(correct), and the configuration it was learned for."""
@@ -133,31 +139,55 @@ class Calibration:
 
     @classmethod
     def from_json(cls, entry: Mapping[str, Any], where: str = "calibration") -> "Calibration":
-        try:
-            method = entry["method"]
-            features = tuple(entry["features"])
-            known = {"method", "features", "coefficients", "intercept", "x", "y", "probability"}
-            configuration = {k: v for k, v in entry.items() if k not in known}
-            unknown = [f for f in features if f not in FEATURES]
-            if unknown:
-                raise CalibrationError(f"{where}: unknown evidence {unknown}; known: {', '.join(FEATURES)}")
-            if method == "logistic":
-                coefficients = tuple(float(c) for c in entry["coefficients"])
-                if len(coefficients) != len(features):
-                    raise CalibrationError(f"{where}: {len(coefficients)} coefficients for {len(features)} features")
-                return cls(method, features, coefficients, float(entry["intercept"]), configuration=configuration)
-            if method == "isotonic":
-                x, y = tuple(float(v) for v in entry["x"]), tuple(float(v) for v in entry["y"])
-                if len(features) != 1 or not x or len(x) != len(y) or any(b < a for a, b in zip(x, x[1:])):
-                    raise CalibrationError(f"{where}: an isotonic map needs one feature and ascending x of y's length")
-                return cls(method, features, x=x, y=y, configuration=configuration)
-            if method == "constant":
-                return cls(method, features, intercept=float(entry["probability"]), configuration=configuration)
-        except (KeyError, TypeError, ValueError) as error:
-            if isinstance(error, CalibrationError):
-                raise
-            raise CalibrationError(f"{where}: malformed entry ({error!r}); re-create it with vpr-evaluate --calibrate") from None
-        raise CalibrationError(f"{where}: unknown method {method!r}; known: {', '.join(METHODS)}, constant")
+        """The calibration of one file entry, checked: known, distinct features; finite numbers; probabilities
+        (constant, isotonic y) in [0, 1], isotonic x ascending and y non-decreasing; k a non-negative integer.
+        CalibrationError names the entry and the field, never the file's values (a refusal goes back to
+        whoever set the parameter)."""
+        def fail(problem: str) -> CalibrationError:
+            return CalibrationError(f"{where}: {problem}; re-create it with vpr-evaluate --calibrate")
+
+        def numbers(name: str, low: float = -math.inf, high: float = math.inf) -> tuple[float, ...]:
+            values = entry.get(name)
+            if not isinstance(values, list) or not all(_is_number(v, low, high) for v in values):
+                raise fail(f"{name} must be " + (f"numbers in [{low:g}, {high:g}]" if math.isfinite(low) else
+                                                 "finite numbers"))
+            return tuple(float(v) for v in values)
+
+        if not isinstance(entry, Mapping):
+            raise fail("an entry must be a JSON object")
+        method, features = entry.get("method"), entry.get("features")
+        if not isinstance(features, list) or not all(isinstance(f, str) for f in features):
+            raise fail(f"features must be a list of names among {', '.join(FEATURES)}")
+        if any(f not in FEATURES for f in features):
+            raise fail(f"feature {next(i for i, f in enumerate(features) if f not in FEATURES)} is unknown; "
+                       f"known: {', '.join(FEATURES)}")
+        if len(set(features)) != len(features):
+            raise fail("a feature appears twice")
+        k = entry.get("k", 0)
+        if not isinstance(k, int) or isinstance(k, bool) or k < 0:
+            raise fail("k must be a non-negative integer")
+        known = {"method", "features", "coefficients", "intercept", "x", "y", "probability"}
+        configuration = {key: v for key, v in entry.items() if key not in known}
+        features = tuple(features)
+        if method == "logistic":
+            coefficients = numbers("coefficients")
+            if len(coefficients) != len(features):
+                raise fail(f"{len(coefficients)} coefficients for {len(features)} features")
+            if not _is_number(entry.get("intercept")):
+                raise fail("intercept must be a finite number")
+            return cls(method, features, coefficients, float(entry["intercept"]), configuration=configuration)
+        if method == "isotonic":
+            x, y = numbers("x"), numbers("y", 0.0, 1.0)
+            if len(features) != 1 or not x or len(x) != len(y) or any(b < a for a, b in zip(x, x[1:])):
+                raise fail("an isotonic map needs one feature and ascending x of y's length")
+            if any(b < a for a, b in zip(y, y[1:])):
+                raise fail("y must be non-decreasing (an isotonic map)")
+            return cls(method, features, x=x, y=y, configuration=configuration)
+        if method == "constant":
+            if not _is_number(entry.get("probability"), 0.0, 1.0):
+                raise fail("probability must be a number in [0, 1]")
+            return cls(method, features, intercept=float(entry["probability"]), configuration=configuration)
+        raise fail(f"unknown method; known: {', '.join(METHODS)}, constant")
 
     def differences(self, sequence_settings: Mapping[str, Any] | None = None,
                     techniques: Sequence[str] = ()) -> list[str]:
@@ -246,11 +276,21 @@ def load_calibration(path: str | Path, rule: str | None = None, sequence: str | 
         raise CalibrationError(f"calibration file {path} does not exist; write one with vpr-evaluate --calibrate")
     try:
         document = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as error:
-        raise CalibrationError(f"calibration file {path} is not JSON ({error}); write it with vpr-evaluate --calibrate") from None
+    except UnicodeDecodeError:
+        raise CalibrationError(f"calibration file {path} is not UTF-8 text; write it with vpr-evaluate "
+                               "--calibrate") from None
+    except OSError as error:
+        reason = (error.strerror or type(error).__name__).lower()
+        raise CalibrationError(f"calibration file {path} cannot be read ({reason})") from None
+    except json.JSONDecodeError as error:  # its message names the position only
+        raise CalibrationError(f"calibration file {path} is not JSON (line {error.lineno}, column {error.colno}); "
+                               "write it with vpr-evaluate --calibrate") from None
     if not isinstance(document, dict) or document.get("format") != FORMAT:
         raise CalibrationError(f"{path} is not a calibration file (format {FORMAT!r}); write it with vpr-evaluate --calibrate")
-    entries = [Calibration.from_json(e, f"{path} entry {i}") for i, e in enumerate(document.get("calibrations", []))]
+    listed = document.get("calibrations", [])
+    if not isinstance(listed, list):
+        raise CalibrationError(f"{path}: calibrations must be a list; re-create it with vpr-evaluate --calibrate")
+    entries = [Calibration.from_json(e, f"{path} entry {i}") for i, e in enumerate(listed)]
     if not entries:
         raise CalibrationError(f"{path} holds no calibration")
     chosen = [c for c in entries

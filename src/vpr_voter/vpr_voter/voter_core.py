@@ -14,10 +14,12 @@ The voter node is a thin shell around `VoterCore`: it turns messages into `Ballo
 """
 from __future__ import annotations
 
+import errno
 import json
 import time
 from collections import Counter
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -108,11 +110,87 @@ def calibration_warning(values: Mapping[str, Any], settings: VotingSettings) -> 
             "its probabilities may not hold: learn one for these settings with vpr-evaluate --calibrate")
 
 
+def open_voting_warning(values: Mapping[str, Any]) -> str:
+    """"" when `voters` names the techniques, else the warning the voter logs once at start."""
+    if values["voters"]:
+        return ""
+    return ("voters is empty: any node on the domain may vote (every technique name that sends a ballot counts); "
+            "restrict it to your techniques with -p voters:=[hog,sad]")
+
+
+def read_map(path: str) -> Any:
+    """The map bag's `MapPoses` (vpr_msgs_py.dataset_bags). ValueError names the bag and the problem, never the
+    bag's contents: rosbags' own messages quote metadata.yaml's lines, so they are summed up, not passed on."""
+    from vpr_msgs_py.bags import BagError
+    from vpr_msgs_py.dataset_bags import read_map_poses
+
+    try:
+        return read_map_poses(path)
+    except (BagError, OSError) as error:
+        causes, cause = [], error.__cause__
+        while cause is not None and len(causes) < 10:
+            causes.append(cause)
+            cause = cause.__cause__ or cause.__context__
+        if not causes and "\n" not in str(error):  # the reader's own words: the path and what it lacks
+            raise ValueError(f"cannot read the map bag {path}: {error}") from None
+        marks = [c.problem_mark for c in causes if getattr(c, "problem_mark", None) is not None]
+        where = (f"its metadata.yaml is not valid YAML (line {marks[-1].line + 1}, column {marks[-1].column + 1})"
+                 if marks else f"{type(causes[-1] if causes else error).__name__} (truncated or corrupt?)")
+        text = f"cannot read the map bag {path}: {where}; re-record it or import it again with vpr-import"
+        raise ValueError(text) from None
+
+
+def _reason(error: OSError) -> str:
+    """An OSError's reason in words, without its path (the message names the file itself)."""
+    if error.errno == errno.ENOSPC:
+        return "no space left on the device"
+    return (error.strerror or type(error).__name__).lower()
+
+
+class Recorder:
+    """The `record` file: one JSON line (`record_line`) appended and flushed per decided frame. A write that
+    fails (a full disk) stops the recording, never the voting: `write` returns the warning to log, once, and
+    `unrecorded` counts the decisions not written from that one on."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path, self.unrecorded = str(path), 0
+        try:
+            self.file: Any = open(path, "a")
+        except OSError as error:
+            raise ValueError(f"record {path}: cannot open it ({_reason(error)}); choose a writable file") from None
+
+    def write(self, outcome: "Outcome") -> str:
+        """Append the outcome's line: "" or, at the write that failed, the warning to log."""
+        if self.file is None:
+            self.unrecorded += 1
+            return ""
+        try:
+            self.file.write(record_line(outcome) + "\n")
+            self.file.flush()
+        except OSError as error:
+            self.unrecorded += 1
+            self.close()
+            return (f"record {self.path}: {_reason(error)}: recording stopped, the voter goes on deciding "
+                    "(decisions not recorded are counted as unrecorded on /diagnostics); free space or mend the disk, "
+                    "then restart the voter to record again")
+        return ""
+
+    def close(self) -> None:
+        if self.file is not None:
+            file, self.file = self.file, None
+            try:
+                file.close()  # flushes what a failed write left in its buffer: may fail again
+            except OSError:
+                pass
+
+
 class VoterCore:
     """Ballots in, outcomes out. `counts` holds fallback (frames decided by the fallback rule),
     refused (frames neither rule decided), pose_suppressed (confidence below min_confidence),
     sequence_resets and beyond_calibration (calibrated frames whose ballots, read whole because
-    ballot_depth is 0, hold more ids than the K the calibration was learned at). `sequence_seconds`
+    ballot_depth is 0, hold more ids than the K the calibration was learned at), sequence_refused
+    (frames the hmm refused: the map's size unknown) and abstained_frames (frames whose ballots were all
+    empty, given no outcome). `sequence_seconds`
     holds the time the sequence stage added to each frame it ran on (its update, and its creation on
     the first frame after a switch), measured on this process's clock (time.perf_counter)."""
 
@@ -138,6 +216,7 @@ class VoterCore:
             self.counts["sequence_resets"] += 1
 
     def _sequence(self, result: VoteResult) -> SequenceResult | None:
+        """The stage's answer for this frame; None without a stage, or when the hmm cannot run (no map size)."""
         settings = self.settings.sequence
         if not settings.enabled:
             return None
@@ -147,21 +226,28 @@ class VoterCore:
         if self.stage is None:
             places = self.sync.reference_count or (len(self.poses) if self.poses else 0)
             if settings.sequence == "hmm" and not places:
-                raise ValueError("the hmm stage needs the reference count: set reference_count or reference")
+                return None  # refused: the caller counts it
             self.stage = SequenceStage(settings, places=places)
         return self.stage.update(result.ranking, result.scores)
 
     def add(self, ballot: BallotData, now: float) -> list[Outcome]:
-        return [self.decide(d) for d in self.sync.add(ballot, now)]
+        return self._decided(self.sync.add(ballot, now))
 
     def poll(self, now: float) -> list[Outcome]:
-        return [self.decide(d) for d in self.sync.poll(now)]
+        return self._decided(self.sync.poll(now))
 
     def flush(self) -> list[Outcome]:
-        return [self.decide(d) for d in self.sync.flush()]
+        return self._decided(self.sync.flush())
 
-    def decide(self, decision: Decision) -> Outcome:
+    def _decided(self, decisions: list[Decision]) -> list[Outcome]:
+        return [o for o in map(self.decide, decisions) if o is not None]
+
+    def decide(self, decision: Decision) -> Outcome | None:
+        """The frame's outcome; None for a frame without a ballot that holds an id (every technique abstained)."""
         s = self.settings
+        if not any(len(b.ids) for b in decision.ballots):
+            self.counts["abstained_frames"] += 1
+            return None
         depth = s.ballot_depth or None
         ballots = [(b.ids[:depth], b.scores[:depth]) for b in decision.ballots]
         result = vote(s.rule, ballots, weights=weights_for(decision.voters, s.weights), tie_break=s.tie_break,
@@ -170,10 +256,13 @@ class VoterCore:
             self.counts["fallback" if result.winner >= 0 else "refused"] += 1
         started = time.perf_counter()
         sequence = self._sequence(result)
+        refused = sequence is None and s.sequence.enabled
         if sequence is not None:
             self.sequence_seconds.add(time.perf_counter() - started)
-        winner = sequence.winner if sequence is not None else int(result.winner)
-        confidence = sequence.confidence if sequence is not None else float(result.confidence)
+        if refused:
+            self.counts["sequence_refused"] += 1
+        winner = sequence.winner if sequence is not None else NO_DECISION if refused else int(result.winner)
+        confidence = sequence.confidence if sequence is not None else 0.0 if refused else float(result.confidence)
         if s.calibration is not None and winner >= 0:
             confidence = s.calibration.probability(frame_evidence(result, ballots, sequence))
             learned_k = int(s.calibration.configuration.get("k", 0))

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import sys
 import time
+from dataclasses import replace
 from typing import Any
 
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
@@ -25,14 +26,15 @@ from std_srvs.srv import Trigger
 from vpr_msgs.msg import Ballot, PlaceMatch
 
 from vpr_msgs_py.convert import ballot_from_msg
-from vpr_msgs_py.diagnostics import diagnostic_array
+from vpr_msgs_py.diagnostics import Status, diagnostic_array
 from vpr_msgs_py.errors import InvalidBallotError
 from vpr_msgs_py.managed_node import ManagedNode
 from vpr_msgs_py.node_main import NodeStartError, run_node
 from vpr_msgs_py.parameters import help_text
 from vpr_voter.latency import LatencyWindow
 from vpr_voter.sequence import warm_up as warm_up_sequence
-from vpr_voter.voter_core import VoterCore, calibration_warning, record_line, sync_config, voting_settings
+from vpr_voter.voter_core import (Recorder, VoterCore, calibration_warning, open_voting_warning, read_map, sync_config,
+                                  voting_settings)
 from vpr_voter.voter_diagnostics import VoterDiagnostics
 from vpr_voter.voter_interface import VOTER_PARAMETERS
 from vpr_voter.voter_messages import place_match, pose_with_covariance
@@ -49,6 +51,8 @@ class VoterNode(ManagedNode):
         self.from_map: dict[str, Any] = {}  # reference_set and reference_count read from the map bag
         self.core: VoterCore | None = None
         self.beyond_calibration_seen = 0  # the core's beyond_calibration count last warned about
+        self.sequence_refused_seen = 0  # the core's sequence_refused count last warned about
+        self.reported: dict[str, int] = {}  # the node's own /diagnostics counts at the previous report
         self.subscription = self.tick = self.diagnostics_timer = self.record = None
         self.match_publisher = self.pose_publisher = self.diagnostics_publisher = self.reset_service = None
         super().__init__("voter", lambda overrides: VOTER_PARAMETERS, **kwargs)
@@ -62,23 +66,18 @@ class VoterNode(ManagedNode):
             values = dict(self.values)
             poses, self.from_map = None, {}
             if values["reference"]:
-                from vpr_msgs_py.bags import BagError
-                from vpr_msgs_py.dataset_bags import read_map_poses
-
-                try:
-                    map_poses = read_map_poses(values["reference"])
-                except (BagError, OSError) as error:
-                    raise NodeStartError(f"cannot read the map bag {values['reference']}: {error}") from error
+                map_poses = read_map(values["reference"])
                 self.from_map = {"reference_set": map_poses.reference_set, "reference_count": len(map_poses.poses)}
                 poses = map_poses.poses
             values = self.effective(values)
             self.core = VoterCore(sync_config(values), voting_settings(values), poses)
-            self.beyond_calibration_seen = 0
+            self.beyond_calibration_seen = self.sequence_refused_seen = 0
+            self.reported = {}
             compiled = warm_up([values["rule"], values["fallback_rule"]], parallel=False)  # it decides frame by frame
             stage = voting_settings(values).sequence
             if stage.enabled:  # the stage's kernels too, here rather than on the first frame
                 compiled[f"sequence {stage.sequence}"] = warm_up_sequence(stage)
-            self.record = open(values["record"], "a") if values["record"] else None
+            self.record = Recorder(values["record"]) if values["record"] else None
         except (NodeStartError, ValueError, OSError) as error:
             return self.fail_start(error)
         self.latencies = LatencyWindow(10_000)  # complete frames: first ballot -> publish
@@ -95,8 +94,9 @@ class VoterNode(ManagedNode):
         kernels = ", ".join(name for name in compiled if name.startswith("sequence"))
         self.get_logger().info(f"configured: {values['rule']} (fallback {values['fallback_rule']}"
                                f"{', ' + kernels if kernels else ''}, compiled in {sum(compiled.values()):.2f} s){posed}")
-        if warning := calibration_warning(values, self.core.settings):
-            self.get_logger().warning(warning)
+        for warning in (calibration_warning(values, self.core.settings), open_voting_warning(values)):
+            if warning:
+                self.get_logger().warning(warning)
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -172,6 +172,12 @@ class VoterNode(ManagedNode):
             k = self.core.settings.calibration.configuration.get("k")
             self.warn("beyond_calibration", f"ballots hold more ids than the K = {k} the calibration was learned at "
                       f"({beyond} frames so far): its probabilities may not hold; set ballot_depth to {k}")
+        if self.core.counts["sequence_refused"] > self.sequence_refused_seen:
+            self.sequence_refused_seen = self.core.counts["sequence_refused"]
+            self.warn("sequence_refused", "the hmm stage needs the reference count, which is unknown (no reference "
+                      "map, reference_count 0, ballots stating none): frames are published undecided (reference_id -1); "
+                      f"set reference_count (ros2 param set {self.get_fully_qualified_name()} reference_count N) or "
+                      "start with reference:=MAP")
         for outcome in outcomes:
             latency = time.monotonic() - outcome.decision.first_arrival
             self.match_publisher.publish(place_match(outcome, latency))
@@ -181,9 +187,8 @@ class VoterNode(ManagedNode):
             if outcome.result.refused_rule:
                 self.warn("fallback", f"{outcome.result.refused_rule} refused a frame; "
                           f"{outcome.result.rule or 'no rule'} decided it", every_s=FALLBACK_WARN_EVERY_S)
-            if self.record is not None:
-                self.record.write(record_line(outcome) + "\n")
-                self.record.flush()
+            if self.record is not None and (warning := self.record.write(outcome)):
+                self.get_logger().warning(warning)
 
     def publish_diagnostics(self) -> None:
         if self.core is None:
@@ -195,7 +200,21 @@ class VoterNode(ManagedNode):
         subscribers = self.match_publisher.get_subscription_count() if self.match_publisher else 0  # matched readers
         statuses = self.diagnostics.statuses(self.core, self.values["rule"], self.latencies,
                                              self.timed_out_latencies, publishers, subscribers)
+        statuses[-1] = self.with_own_counts(statuses[-1])
         self.diagnostics_publisher.publish(diagnostic_array(statuses, self.get_clock().now().to_msg()))
+
+    def with_own_counts(self, decisions: Status) -> Status:
+        """The decisions status with `unrecorded` (decisions the record file did not take) and `sequence_refused`
+        (frames the hmm refused): WARN while one grew since the previous report."""
+        counts = {"unrecorded": self.record.unrecorded if self.record is not None else 0,
+                  "sequence_refused": self.core.counts["sequence_refused"]}
+        grown = [f"{n - self.reported.get(k, 0)} {k}" for k, n in counts.items() if n > self.reported.get(k, 0)]
+        self.reported.update(counts)
+        values = decisions.values + tuple((k, str(n)) for k, n in counts.items())
+        if not grown:
+            return replace(decisions, values=values)
+        message = "; ".join(grown) if decisions.level == "OK" else f"{decisions.message}; {'; '.join(grown)}"
+        return replace(decisions, level="WARN", message=message, values=values)
 
 
 def main(argv: list[str] | None = None) -> int:
