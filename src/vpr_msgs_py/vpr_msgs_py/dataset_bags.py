@@ -3,6 +3,8 @@
 Every reader takes either layout: a dataset bag (map and queries together) or a map bag and a query
 bag apart. A pose is (x, y, z, qx, qy, qz, qw) in the map's frame, metres; None where unknown.
 `read_reference_poses` decodes no image, so the voter reads poses without OpenCV work.
+Compressed images are used as they decode; one whose JPEG structure is broken (`images.jpeg_damage`)
+is named in `ReferenceMap.damaged` or `QueryFrame.damage`. `short_reads`: see `bags.read_messages`.
 """
 from __future__ import annotations
 
@@ -11,12 +13,13 @@ from pathlib import Path
 
 import numpy as np
 
-from vpr_msgs_py.bags import BagError, read_messages, topics_of
+from vpr_msgs_py.bags import BagError, ShortRead, ShortReads, read_messages, topics_of
 from vpr_msgs_py.dataset import (MAP_ORIGIN_TOPIC, QUERY_COMPRESSED_TOPIC, QUERY_POSE_TOPIC, QUERY_TOPIC,
                                  REFERENCE_TOPIC)
 from vpr_msgs_py.stamps import stamp_to_ns
 
 Pose = tuple[float, float, float, float, float, float, float]
+Reads = ShortReads | list[ShortRead] | None  # where short reads are recorded instead of raised (bags.read_messages)
 
 
 class DatasetBagError(BagError):
@@ -44,15 +47,18 @@ class ReferenceMap:
     reference_set: str
     images: list[np.ndarray]
     poses: list[Pose | None] = field(default_factory=list)
+    damaged: dict[int, str] = field(default_factory=dict)  # reference id -> why its JPEG is broken
 
 
 @dataclass(frozen=True, eq=False)
 class QueryFrame:
-    """One query image: its header stamp (the frame's identity), camera frame id and BGR/gray pixels."""
+    """One query image: its header stamp (the frame's identity), camera frame id and BGR/gray pixels;
+    `damage`: why its JPEG's structure is broken ("" when it is whole, or not a JPEG)."""
 
     stamp_ns: int
     frame_id: str
     image: np.ndarray
+    damage: str = ""
 
 
 def pose_of(msg_pose) -> Pose:
@@ -71,12 +77,12 @@ def _dense(path: Path, found: dict[int, object]) -> list:
     return [found[i] for i in range(len(found))]
 
 
-def read_map_poses(bag: str | Path) -> MapPoses:
+def read_map_poses(bag: str | Path, short_reads: Reads = None) -> MapPoses:
     """The poses of a map's references (no image is decoded), its reference set, frame and ENU origin."""
     path = Path(bag)
     found: dict[int, Pose | None] = {}
     reference_set, frame_id, origin = "", "", None
-    for topic, _, msg in read_messages(path, [REFERENCE_TOPIC, MAP_ORIGIN_TOPIC]):
+    for topic, _, msg in read_messages(path, [REFERENCE_TOPIC, MAP_ORIGIN_TOPIC], short_reads):
         if topic == MAP_ORIGIN_TOPIC:
             origin = (float(msg.latitude), float(msg.longitude), float(msg.altitude))
             continue
@@ -91,17 +97,20 @@ def read_reference_poses(bag: str | Path) -> list[Pose | None]:
     return read_map_poses(bag).poses
 
 
-def read_reference_map(bag: str | Path, name: str = "") -> ReferenceMap:
+def read_reference_map(bag: str | Path, name: str = "", short_reads: Reads = None) -> ReferenceMap:
     """The decoded reference images and poses of a map (or dataset) bag; `name` overrides its set's name."""
-    from vpr_msgs_py.images import ImageError, decode_compressed, decode_image
+    from vpr_msgs_py.images import ImageError, decode_compressed, decode_image, jpeg_damage
 
     path = Path(bag)
     found: dict[int, tuple[np.ndarray, Pose | None]] = {}
+    damaged: dict[int, str] = {}
     reference_set = name
-    for _, _, msg in read_messages(path, [REFERENCE_TOPIC]):
+    for _, _, msg in read_messages(path, [REFERENCE_TOPIC], short_reads):
         try:
             if len(msg.compressed_image.data):
                 image = decode_compressed(msg.compressed_image.format, msg.compressed_image.data)
+                if damage := jpeg_damage(msg.compressed_image.data):
+                    damaged[int(msg.reference_id)] = damage
             else:
                 img = msg.image
                 image = decode_image(img.encoding, img.height, img.width, img.step, img.data, img.is_bigendian)
@@ -110,27 +119,27 @@ def read_reference_map(bag: str | Path, name: str = "") -> ReferenceMap:
         found[int(msg.reference_id)] = (image, pose_of(msg.pose) if msg.pose_valid else None)
         reference_set = reference_set or msg.reference_set
     entries = _dense(path, found)
-    return ReferenceMap(reference_set, [e[0] for e in entries], [e[1] for e in entries])
+    return ReferenceMap(reference_set, [e[0] for e in entries], [e[1] for e in entries], dict(sorted(damaged.items())))
 
 
-def read_query_frames(bag: str | Path) -> list[QueryFrame]:
+def read_query_frames(bag: str | Path, short_reads: Reads = None) -> list[QueryFrame]:
     """Every query image of a dataset or query bag, decoded, in header-stamp order.
 
     A map bag (references, no queries) is refused with advice; a bag with neither gives []."""
-    from vpr_msgs_py.images import ImageError, decode_compressed, decode_image
+    from vpr_msgs_py.images import ImageError, decode_compressed, decode_image, jpeg_damage
 
     path = Path(bag)
     frames = []
-    for topic, _, msg in read_messages(path, [QUERY_TOPIC, QUERY_COMPRESSED_TOPIC]):
-        stamp = stamp_to_ns(msg.header.stamp)
+    for topic, _, msg in read_messages(path, [QUERY_TOPIC, QUERY_COMPRESSED_TOPIC], short_reads):
+        stamp, damage = stamp_to_ns(msg.header.stamp), ""
         try:
             if topic == QUERY_TOPIC:
                 image = decode_image(msg.encoding, msg.height, msg.width, msg.step, msg.data, msg.is_bigendian)
             else:
-                image = decode_compressed(msg.format, msg.data)
+                image, damage = decode_compressed(msg.format, msg.data), jpeg_damage(msg.data)
         except ImageError as error:
             raise DatasetBagError(f"bag {path}: the query image stamped {stamp} ns does not decode: {error}") from error
-        frames.append(QueryFrame(stamp, msg.header.frame_id, image))
+        frames.append(QueryFrame(stamp, msg.header.frame_id, image, damage))
     if not frames and REFERENCE_TOPIC in topics_of(path):
         raise DatasetBagError(f"{path} is a map bag (reference images, no queries); play or evaluate a query bag "
                               f"(vpr-import route RUN_BAG QUERIES --map {path} ... writes one) and pass this map "
@@ -138,7 +147,7 @@ def read_query_frames(bag: str | Path) -> list[QueryFrame]:
     return sorted(frames, key=lambda f: f.stamp_ns)
 
 
-def read_query_poses(bag: str | Path) -> dict[int, Pose]:
+def read_query_poses(bag: str | Path, short_reads: Reads = None) -> dict[int, Pose]:
     """The true pose of each query frame of a query bag ({header stamp ns: pose}); {} when it has none."""
     return {stamp_to_ns(msg.header.stamp): pose_of(msg.pose)
-            for _, _, msg in read_messages(Path(bag), [QUERY_POSE_TOPIC])}
+            for _, _, msg in read_messages(Path(bag), [QUERY_POSE_TOPIC], short_reads)}

@@ -3,8 +3,13 @@
 Decoded images are uint8 BGR (H x W x 3) or gray (H x W), as OpenCV uses them, whatever the depth
 of the input: 16-bit images keep their high byte, floating-point ones are scaled from their own
 range (0..1 when they lie within it) to 0..255, and an alpha channel is dropped.
+
+A damaged JPEG often decodes: libjpeg fills what it cannot read and only prints "Corrupt JPEG data"
+on stderr. `jpeg_damage` says whether a JPEG's byte structure is broken, without decoding it.
 """
 from __future__ import annotations
+
+import re
 
 import numpy as np
 
@@ -86,6 +91,77 @@ def decode_compressed(format_: str, data: bytes | np.ndarray) -> np.ndarray:
     if image is None:
         raise ImageError("encoding", f"cannot decode compressed image of format {format_!r}")
     return np.ascontiguousarray(to_bgr_or_gray(image))
+
+
+_RST0, _RST7, _SOI, _EOI, _SOS, _DRI, _TEM = 0xD0, 0xD7, 0xD8, 0xD9, 0xDA, 0xDD, 0x01
+_SCAN_END = re.compile(rb"\xff[^\x00\xd0-\xd7]", re.DOTALL)  # 0xFF neither stuffed (0x00) nor a restart
+_RESTART = re.compile(rb"\xff[\xd0-\xd7]")
+_FRAMES = frozenset(range(0xC0, 0xD0)) - {0xC4, 0xC8, 0xCC}  # SOF0..SOF15 (0xC4 DHT, 0xC8 JPG, 0xCC DAC)
+
+
+def jpeg_damage(data: bytes | np.ndarray) -> str:
+    """Why a JPEG's byte structure breaks ITU-T T.81 (Annex B), or "" when it holds, or when `data` is not a
+    JPEG (it does not begin with the SOI marker 0xFFD8, so a decoder does not take it for one).
+
+    Checked, without decoding: marker segments whose lengths stay within the data; a frame header (SOF)
+    before the first scan; in each scan's entropy-coded data, every 0xFF followed by 0x00 (stuffing) or,
+    with a restart interval, by the next restart marker RST0..RST7 in turn, or else by the marker that
+    ends the scan; an EOI marker after the last scan (what follows it is not the image's, unless it holds
+    no SOI of an appended image and ends with a second EOI: then the first one lay inside the image). Each
+    such break is one libjpeg warns about ("Corrupt JPEG data: ...", "Premature end of JPEG file") while
+    still returning a picture. Damage that leaves the structure whole (bad bytes without an 0xFF among
+    them, or a lucky stuffed 0xFF00) is not seen: that needs a full decode.
+    """
+    raw = data.tobytes() if isinstance(data, np.ndarray) else bytes(data)
+    n = len(raw)
+    if n < 2 or raw[0] != 0xFF or raw[1] != _SOI:
+        return ""
+    truncated = f"no EOI marker: the data ends at byte {n} (truncated)"
+    pos, frame, interval = 2, False, 0
+    while True:
+        if pos >= n:
+            return truncated
+        if raw[pos] != 0xFF:
+            return f"byte {pos} of {n}: 0x{raw[pos]:02X} where a marker must begin"
+        while pos < n and raw[pos] == 0xFF:  # fill bytes may precede a marker
+            pos += 1
+        if pos >= n:
+            return truncated
+        marker, at = raw[pos], pos - 1
+        pos += 1
+        if marker == _EOI:
+            if not frame:
+                return f"byte {at} of {n}: EOI before any frame header"
+            rest = raw[pos:]  # an appended image (MPF) begins with SOI; the image's own EOI ends it
+            if rest.endswith(b"\xff\xd9") and b"\xff\xd8" not in rest:
+                return f"byte {at} of {n}: an EOI marker inside the image (the data ends with another)"
+            return ""
+        if marker == _TEM:
+            continue
+        if marker < 0xC0 or marker == _SOI or _RST0 <= marker <= _RST7:
+            return f"byte {at} of {n}: marker 0xFF{marker:02X} is not allowed here"
+        if pos + 2 > n:
+            return truncated
+        length = raw[pos] << 8 | raw[pos + 1]
+        if length < 2 or pos + length > n:
+            return f"byte {at} of {n}: the 0xFF{marker:02X} segment of {length} bytes runs past the end of the data"
+        if marker == _DRI and length >= 4:
+            interval = raw[pos + 2] << 8 | raw[pos + 3]
+        frame = frame or marker in _FRAMES
+        pos += length
+        if marker != _SOS:
+            continue
+        if not frame:
+            return f"byte {at} of {n}: a scan (SOS) before any frame header (SOF)"
+        scan_end = _SCAN_END.search(raw, pos)  # the marker that ends the entropy-coded data
+        if scan_end is None:
+            return truncated
+        for turn, restart in enumerate(_RESTART.finditer(raw, pos, scan_end.start())):
+            code = raw[restart.start() + 1]
+            if not interval or code != _RST0 + turn % 8:
+                return (f"byte {restart.start()} of {n}: restart marker 0xFF{code:02X} "
+                        + (f"where RST{turn % 8} is due" if interval else "in a JPEG without a restart interval"))
+        pos = scan_end.start()
 
 
 def encode_rgb8(image_bgr: np.ndarray) -> tuple[str, int, int, int, np.ndarray]:

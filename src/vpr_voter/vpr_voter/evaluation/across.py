@@ -21,7 +21,7 @@ from typing import Any, Callable, Sequence
 
 from vpr_voter.evaluation.ballots import EvaluationError
 from vpr_voter.evaluation.datasets import Dataset
-from vpr_voter.evaluation.output import check_output, commit, new_staging
+from vpr_voter.evaluation.output import cannot_write, check_output, commit, new_staging
 
 DIGITS = 6
 
@@ -146,8 +146,9 @@ def evaluate_several(parser: argparse.ArgumentParser, args: argparse.Namespace, 
         raise EvaluationError("--weights-out names one file, but the bags hold several datasets: leave it out, and "
                               "each dataset's report holds its own weights.yaml")
     out = check_output(args.out)
-    staging = new_staging(out)
+    staging: Path | None = None
     try:
+        staging = new_staging(out)
         reports = {}
         for dataset in datasets:
             print(f"vpr-evaluate: dataset {dataset.name} ({dataset.reference_set or 'no reference set'}): "
@@ -171,8 +172,11 @@ def evaluate_several(parser: argparse.ArgumentParser, args: argparse.Namespace, 
         (staging / "summary.md").write_text(text)
         write_html(staging, [d.name for d in datasets])
         commit(staging, out)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
+    except BaseException as error:
+        if staging is not None:
+            shutil.rmtree(staging, ignore_errors=True)
+        if isinstance(error, OSError):
+            raise cannot_write(f"the report {out}", error) from error
         raise
     print(f"vpr-evaluate: {len(datasets)} datasets; report written to {out}/ (summary.md, report.html, report.json, "
           f"and each dataset's report in {', '.join(d.name + '/' for d in datasets)})")

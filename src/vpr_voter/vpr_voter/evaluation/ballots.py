@@ -1,14 +1,16 @@
 """Ballots for the evaluator, as (F, N, K) arrays: read from ballots bags, or computed in-process
-by running techniques on a dataset bag's images. Ground truth from the bags' /vpr/ground_truth."""
+by running techniques on a dataset bag's images. Ground truth from the bags' /vpr/ground_truth.
+`short_reads` (vpr-evaluate --allow-partial): where bags read short are recorded instead of refused
+(see `vpr_msgs_py.bags.read_messages`)."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from vpr_msgs_py.ballot import validate_ballot
-from vpr_msgs_py.bags import BagError, read_messages, topics_of
+from vpr_msgs_py.bags import BagError, ShortRead, ShortReads, is_bag, read_messages, topics_of
 from vpr_msgs_py.dataset import BALLOT_TOPIC, GROUND_TRUTH_TOPIC, QUERY_COMPRESSED_TOPIC, QUERY_TOPIC, query_index
 from vpr_msgs_py.errors import InvalidBallotError
 from vpr_msgs_py.stamps import stamp_to_ns
@@ -16,6 +18,28 @@ from vpr_msgs_py.stamps import stamp_to_ns
 
 class EvaluationError(RuntimeError):
     """Input the evaluator cannot use; the message names the file and the problem."""
+
+
+Reads = ShortReads | list[ShortRead] | None
+
+
+@dataclass(frozen=True)
+class DamagedImage:
+    """An image used as it decoded although its JPEG structure is broken (`vpr_msgs_py.images.jpeg_damage`):
+    a query (index: its place in header-stamp order) or a reference (index: its reference id)."""
+
+    bag: Path
+    image: str
+    index: int
+    stamp_ns: int | None
+    problem: str
+
+    def name(self) -> str:
+        return f"{self.image} {self.index}" + (f" (frame {self.stamp_ns} ns)" if self.stamp_ns is not None else "")
+
+    def as_json(self) -> dict[str, object]:
+        return {"bag": str(self.bag), "image": self.image, "index": self.index, "stamp_ns": self.stamp_ns,
+                "problem": self.problem}
 
 
 @dataclass
@@ -28,6 +52,7 @@ class BallotTable:
     reference_count: int
     truth: list[set[int]] | None  # per frame, or None without ground truth
     warnings: list[str]
+    damaged_images: list[DamagedImage] = field(default_factory=list)
 
     @property
     def k(self) -> int:
@@ -43,12 +68,12 @@ class BallotTable:
             raise EvaluationError(f"no ballots of {missing}; the bags have: {', '.join(self.techniques)}")
         index = [self.techniques.index(t) for t in techniques]
         return BallotTable(techniques, self.stamps, self.ids[:, index], self.scores[:, index], self.reference_set,
-                           self.reference_count, self.truth, self.warnings)
+                           self.reference_count, self.truth, self.warnings, self.damaged_images)
 
 
-def read_truth(bag: Path) -> dict[int, set[int]]:
+def read_truth(bag: Path, short_reads: Reads = None) -> dict[int, set[int]]:
     return {stamp_to_ns(m.header.stamp): set(int(i) for i in m.correct_ids)
-            for _, _, m in read_messages(bag, [GROUND_TRUTH_TOPIC])}
+            for _, _, m in read_messages(bag, [GROUND_TRUTH_TOPIC], short_reads)}
 
 
 def frame_name(stamp_ns: int) -> str:
@@ -57,7 +82,7 @@ def frame_name(stamp_ns: int) -> str:
     return f"frame {stamp_ns} ns" + (f" (query {index})" if index is not None else "")
 
 
-def load_ballot_bags(bags: list[Path], k_max: int, strict: bool = True) -> BallotTable:
+def load_ballot_bags(bags: list[Path], k_max: int, strict: bool = True, short_reads: Reads = None) -> BallotTable:
     """Every Ballot on /vpr/ballots of the bags, frames keyed by header stamp, top `k_max` kept.
 
     Each ballot passes `validate_ballot` (the live voter's check); one that breaks it stops the load
@@ -74,7 +99,7 @@ def load_ballot_bags(bags: list[Path], k_max: int, strict: bool = True) -> Ballo
     for bag in bags:
         bag_frames = set()
         try:
-            for topic, _, msg in read_messages(bag, [BALLOT_TOPIC, GROUND_TRUTH_TOPIC]):
+            for topic, _, msg in read_messages(bag, [BALLOT_TOPIC, GROUND_TRUTH_TOPIC], short_reads):
                 stamp = stamp_to_ns(msg.header.stamp)
                 if topic == GROUND_TRUTH_TOPIC:
                     truth[stamp] = set(int(i) for i in msg.correct_ids)
@@ -140,44 +165,60 @@ def load_ballot_bags(bags: list[Path], k_max: int, strict: bool = True) -> Ballo
 
 def compute_ballots(bag: Path, techniques: list[str], k_max: int, progress: bool = True, strict: bool = True,
                     reference: Path | None = None, params: dict[str, dict] | None = None,
-                    cache_dir: str | Path | None = None, timings: dict[str, float] | None = None) -> BallotTable:
+                    cache_dir: str | Path | None = None, timings: dict[str, float] | None = None,
+                    short_reads: Reads = None) -> BallotTable:
     """Run image techniques in-process on a dataset or query bag (its queries against its own map, or
     against `reference`, a map bag), top `k_max` kept; beyond the reference count it is refused when
     `strict`, else lowered to it. `params`: {technique: {parameter: value}}; `cache_dir`: the
     descriptor cache (None: the default, "": none); `timings`, when given, receives each technique's
-    mean compute time per query (s); see `compute`."""
+    mean compute time per query (s); see `compute`. Damaged JPEGs (see `DamagedImage`) are used as they
+    decode and listed in the table's `damaged_images`."""
     from vpr_msgs_py.images import ImageError
     from vpr_technique_nodes.reference import load_reference
     from vpr_technique_nodes.technique import TechniqueError
     from vpr_voter.evaluation.compute import check_techniques, run_techniques
     from vpr_msgs_py.dataset import REFERENCE_TOPIC
-    from vpr_msgs_py.dataset_bags import read_query_frames
+    from vpr_msgs_py.dataset_bags import read_query_frames, read_reference_map
 
     if not ({QUERY_TOPIC, QUERY_COMPRESSED_TOPIC} & set(topics_of(bag))):
         raise EvaluationError(f"{bag} has neither ballots nor query images")
     if reference is None and REFERENCE_TOPIC not in topics_of(bag):
         raise EvaluationError(f"{bag} holds queries but no map: name the map bag with --map MAP_BAG")
+    source = reference or bag
     try:
-        refs = load_reference(reference or bag)
-        frames = [(f.stamp_ns, f.frame_id, f.image) for f in read_query_frames(bag)]
-    except (TechniqueError, BagError, ImageError) as error:
+        if is_bag(source):  # read here rather than by load_reference, which does not name damaged images
+            found = read_reference_map(source, short_reads=short_reads)
+            refs_name, refs_images = found.reference_set, found.images
+            damaged = [DamagedImage(Path(source), "reference", i, None, p) for i, p in found.damaged.items()]
+        else:
+            refs = load_reference(source)
+            refs_name, refs_images, damaged = refs.name, refs.images, []
+    except BagError as error:
+        raise EvaluationError(f"cannot load the reference set from {source}: {error}") from error
+    except TechniqueError as error:
         raise EvaluationError(str(error)) from error
-    if k_max > len(refs.images) and strict:
-        raise EvaluationError(f"--top-k {k_max} is beyond the reference set of {bag}: it has {len(refs.images)} "
-                              f"references; choose K from 1 to {len(refs.images)}")
+    try:
+        queries = read_query_frames(bag, short_reads)
+    except (BagError, ImageError) as error:
+        raise EvaluationError(str(error)) from error
+    frames = [(f.stamp_ns, f.frame_id, f.image) for f in queries]
+    damaged += [DamagedImage(bag, "query", i, f.stamp_ns, f.damage) for i, f in enumerate(queries) if f.damage]
+    if k_max > len(refs_images) and strict:
+        raise EvaluationError(f"--top-k {k_max} is beyond the reference set of {bag}: it has {len(refs_images)} "
+                              f"references; choose K from 1 to {len(refs_images)}")
     if not frames:
         raise EvaluationError(f"{bag} has no query images on {QUERY_TOPIC} or {QUERY_COMPRESSED_TOPIC}")
     stamps = np.array([f[0] for f in frames], np.int64)
     images = [f[2] for f in frames]
-    k = min(k_max, len(refs.images))
+    k = min(k_max, len(refs_images))
     check_techniques(techniques)
-    computed = run_techniques(techniques, params or {}, refs.images, images, stamps, k, progress, cache_dir)
+    computed = run_techniques(techniques, params or {}, refs_images, images, stamps, k, progress, cache_dir)
     ids = np.stack([c.ids for c in computed], axis=1)
     if timings is not None:
         timings.update({name: c.seconds_per_query for name, c in zip(techniques, computed)})
     scores = np.stack([c.scores for c in computed], axis=1)
-    truth_map = read_truth(bag)
+    truth_map = read_truth(bag, short_reads)
     truth = [truth_map.get(int(s), set()) for s in stamps] if truth_map else None
     missing = sum(int(s) not in truth_map for s in stamps) if truth_map else 0
     warnings = [f"{missing} frames have no ground truth; they count as unmatched"] if missing else []
-    return BallotTable(techniques, stamps, ids, scores, refs.name, len(refs.images), truth, warnings)
+    return BallotTable(techniques, stamps, ids, scores, refs_name, len(refs_images), truth, warnings, damaged)

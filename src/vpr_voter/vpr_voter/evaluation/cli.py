@@ -13,6 +13,10 @@ descriptor cache, see `compute`). Bags of several datasets are evaluated each on
 OUT/<dataset>/, with a cross-dataset summary at OUT/ (see `datasets`, `across`).
 `--out` is checked before anything is computed: a new or empty folder, or an earlier report (it
 holds the marker file .vpr-evaluate); the tool deletes nothing it did not write (see `output`).
+Damaged input: a bag read short of its metadata's message counts is refused, or with `--allow-partial`
+evaluated on what was read; JPEGs whose structure is broken are used as they decode; the report's
+"Damaged input" section names both. A failed write (a full disk) and Ctrl-C (exit code 130) leave no
+report and no staging folder.
 """
 from __future__ import annotations
 
@@ -23,13 +27,13 @@ from pathlib import Path
 
 import numpy as np
 
-from vpr_msgs_py.bags import BagError
+from vpr_msgs_py.bags import BagError, PartialBagError, ShortReads
 from vpr_voter.evaluation import across, datasets, localisation, stages
 from vpr_voter.evaluation.ballots import BallotTable, EvaluationError, compute_ballots, load_ballot_bags
 from vpr_voter.evaluation.compute import parse_params
 from vpr_voter.evaluation.metrics import correct_matches
-from vpr_voter.evaluation.output import check_output
-from vpr_voter.evaluation.report import evaluate, r, write_report
+from vpr_voter.evaluation.output import cannot_write, check_output
+from vpr_voter.evaluation.report import damaged_input, evaluate, r, write_report
 from vpr_voter.rules import PAPER_RULES, RULES
 from vpr_voter.voting import DEFAULT_FALLBACK_RULE, warm_up
 from vpr_voter.weights import write_weights
@@ -60,10 +64,10 @@ def check_weights_target(weights_out: Path | None, out: Path) -> Path:
 
 def load(bags: list[Path], techniques: list[str], k_max: int, progress: bool, strict: bool = True,
          reference: Path | None = None, params: dict[str, dict] | None = None,
-         cache_dir: str | Path | None = None) -> BallotTable:
+         cache_dir: str | Path | None = None, short_reads: ShortReads | None = None) -> BallotTable:
     """The ballots of ballots bags, or those of `techniques` run on a dataset or query bag against its own
     map or `reference`, a map bag (see `ballots`); with both, the named techniques the ballots lack are
-    run on the dataset bag (see `datasets.load_mixed`)."""
+    run on the dataset bag (see `datasets.load_mixed`). `short_reads`: see `ballots`."""
     from vpr_msgs_py.bags import topics_of
     from vpr_msgs_py.dataset import BALLOT_TOPIC
 
@@ -73,14 +77,42 @@ def load(bags: list[Path], techniques: list[str], k_max: int, progress: bool, st
     with_ballots = [b for b in bags if BALLOT_TOPIC in topics_of(b)]
     with_images = [b for b in bags if b not in with_ballots]
     if with_ballots:
-        table = load_ballot_bags(with_ballots, k_max, strict)
+        table = load_ballot_bags(with_ballots, k_max, strict, short_reads)
         if with_images and techniques:
             return datasets.load_mixed(table, with_images[0], techniques, lambda bag, names: compute_ballots(
-                bag, names, k_max, progress, strict, reference, params, cache_dir))
+                bag, names, k_max, progress, strict, reference, params, cache_dir, short_reads=short_reads))
         return table.select(techniques) if techniques else table
     if not techniques:
         raise EvaluationError(f"{bags[0]} holds no ballots: name image techniques to run with --techniques (hog,sad,...)")
-    return compute_ballots(bags[0], techniques, k_max, progress, strict, reference, params, cache_dir)
+    return compute_ballots(bags[0], techniques, k_max, progress, strict, reference, params, cache_dir,
+                           short_reads=short_reads)
+
+
+def caused_by(error: BaseException, kind: type[BaseException]) -> BaseException | None:
+    """`error` or the first exception of `kind` among its causes and contexts (numba's dispatcher, for one,
+    turns a KeyboardInterrupt raised in a compiled call into a SystemError caused by it)."""
+    seen: set[int] = set()
+    while error is not None and id(error) not in seen:
+        if isinstance(error, kind):
+            return error
+        seen.add(id(error))
+        error = error.__cause__ or error.__context__
+    return None
+
+
+def report_damage(table: BallotTable, short_reads: ShortReads | None) -> dict | None:
+    """Warn of the damaged input the evaluation went on with; its section of the report (or None)."""
+    partial = short_reads.per_bag() if short_reads is not None else []
+    for short in partial:
+        print(f"vpr-evaluate: warning: {short}; evaluated on the messages read (--allow-partial)", file=sys.stderr)
+    images = table.damaged_images
+    if images:
+        more = f" and {len(images) - 20} more" if len(images) > 20 else ""
+        names = ", ".join(image.name() for image in images[:20]) + more
+        print(f"vpr-evaluate: warning: {len(images)} damaged images (broken JPEG structure, decoded with libjpeg's "
+              f"gaps filled) were used as they decode: {names}; the report's \"Damaged input\" says what is broken",
+              file=sys.stderr)
+    return damaged_input(partial, images)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -106,8 +138,13 @@ def main(argv: list[str] | None = None) -> int:
                         help="an option of a technique run in-process, e.g. alexnet.weights=alexnet.pt (repeatable)")
     parser.add_argument("--cache-dir", default="",
                         help="descriptor cache (default ~/.cache/vpr-ensemble/descriptors; 'none': no cache)")
+    parser.add_argument("--allow-partial", action="store_true",
+                        help="evaluate a damaged bag on the messages that could be read (default: refused); the "
+                             "report says how many of how many were read")
     stages.add_arguments(parser)
     args = parser.parse_args(argv)
+    short_reads = ShortReads() if args.allow_partial else None
+    written: Path | None = None  # the report folder, once it is in place
     rules = list(RULES) if args.rules == "all" else [x for x in args.rules.split(",") if x]
     unknown = [x for x in rules if x not in RULES]
     try:
@@ -126,12 +163,13 @@ def main(argv: list[str] | None = None) -> int:
         weights_target = check_weights_target(args.weights_out, out) if args.calibrate else None
         if args.map is not None and not args.map.exists():
             raise EvaluationError(f"--map {args.map} does not exist")
-        several = datasets.plan(args.bags, args.map)
+        several = datasets.plan(args.bags, args.map, short_reads)
         if several:
             return across.evaluate_several(parser, args, several, main)
         techniques = [t for t in args.techniques.split(",") if t]
         table = load(args.bags, techniques, max(ks), not args.quiet, strict=args.top_k is not None, reference=args.map,
-                     params=parse_params(args.param, techniques), cache_dir={"": None, "none": ""}.get(args.cache_dir, args.cache_dir))
+                     params=parse_params(args.param, techniques),
+                     cache_dir={"": None, "none": ""}.get(args.cache_dir, args.cache_dir), short_reads=short_reads)
         if args.top_k is None and table.k < DEFAULT_K:
             print(f"vpr-evaluate: the ballots hold {table.k} ids: reporting K = {table.k} "
                   f"(the default K = {DEFAULT_K} is beyond them)", file=sys.stderr)
@@ -144,9 +182,12 @@ def main(argv: list[str] | None = None) -> int:
         warm_up(rules + [fallback] * bool(fallback))  # compile the kernels (or load them from numba's cache) first
         summary, rows = evaluate(table, rules, ks, args.tie_break, progress=not args.quiet, fallback_rule=fallback)
         extra = {}
-        located = localisation.for_report(args.bags, args.map, table, rows, ks)
+        located = localisation.for_report(args.bags, args.map, table, rows, ks, short_reads)
         if located is not None:
             extra["localisation"] = located
+        damage = report_damage(table, short_reads)
+        if damage is not None:
+            extra["damaged_input"] = damage
         if args.calibrate:
             if table.truth is None:
                 raise EvaluationError("--calibrate needs ground truth in the bags")
@@ -165,13 +206,23 @@ def main(argv: list[str] | None = None) -> int:
             if weights_target.parent == out:  # inside the report: written with it, so the next run may replace it
                 writers[weights_target.name] = write
         extra.update(stages.run(args, table, rules, ks, writers))  # --sequence, --calibrate's probabilities, --select
-        out = write_report(out, summary, rows, extra, writers)
+        out = written = write_report(out, summary, rows, extra, writers)
         if args.calibrate:
             if weights_target.parent != out:
-                write(weights_target)
+                try:
+                    write(weights_target)
+                except OSError as error:
+                    raise cannot_write(f"the weights {weights_target} (the report {out} is written)", error) from error
             print(f"vpr-evaluate: weights written to {weights_target} (voter: -p weights:={weights_target})")
-    except (EvaluationError, BagError) as error:
-        print(f"vpr-evaluate: {error}", file=sys.stderr)
+    except BaseException as error:
+        if caused_by(error, KeyboardInterrupt):
+            said = f"the report is in {written}/" if written else f"{args.out} was not written"
+            print(f"vpr-evaluate: interrupted; {said}", file=sys.stderr)
+            return 130
+        if not isinstance(error, (EvaluationError, BagError)):
+            raise
+        hint = ", or pass --allow-partial to evaluate the messages read" if caused_by(error, PartialBagError) else ""
+        print(f"vpr-evaluate: {error}{hint}", file=sys.stderr)
         return 2
     print(f"vpr-evaluate: report written to {out}/ (summary.md, report.json, decisions.csv, figures)")
     return 0

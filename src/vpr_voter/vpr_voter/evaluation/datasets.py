@@ -20,7 +20,7 @@ import numpy as np
 from vpr_msgs_py.bags import BagError, read_messages, topics_of
 from vpr_msgs_py.dataset import BALLOT_TOPIC, QUERY_COMPRESSED_TOPIC, QUERY_TOPIC, REFERENCE_TOPIC
 from vpr_msgs_py.stamps import stamp_to_ns
-from vpr_voter.evaluation.ballots import BallotTable, EvaluationError
+from vpr_voter.evaluation.ballots import BallotTable, EvaluationError, Reads
 
 
 @dataclass(frozen=True)
@@ -43,26 +43,27 @@ class Dataset:
     bags: list[Path] = field(default_factory=list)
 
 
-def _first_reference_set(bag: Path) -> str:
-    for _, _, msg in read_messages(bag, [REFERENCE_TOPIC]):
+def _first_reference_set(bag: Path, short_reads: Reads = None) -> str:
+    for _, _, msg in read_messages(bag, [REFERENCE_TOPIC], short_reads):
         return str(msg.reference_set)
     return ""
 
 
-def scan(bag: Path, map_bag: Path | None = None) -> BagContents:
+def scan(bag: Path, map_bag: Path | None = None, short_reads: Reads = None) -> BagContents:
     """The ballots or query frames of `bag` and the reference set they are of (no image is decoded)."""
     topics = topics_of(bag)
     if BALLOT_TOPIC in topics:
         stamps, sets = set(), set()
-        for _, _, msg in read_messages(bag, [BALLOT_TOPIC]):
+        for _, _, msg in read_messages(bag, [BALLOT_TOPIC], short_reads):
             stamps.add(stamp_to_ns(msg.header.stamp))
             sets.add(str(msg.reference_set))
         return BagContents(bag, True, False, ",".join(sorted(sets)), frozenset(stamps))
     image_topics = [t for t in (QUERY_TOPIC, QUERY_COMPRESSED_TOPIC) if t in topics]
-    stamps = {stamp_to_ns(msg.header.stamp) for _, _, msg in read_messages(bag, image_topics)} if image_topics else set()
-    reference_set = _first_reference_set(bag) if REFERENCE_TOPIC in topics else ""
+    stamps = ({stamp_to_ns(msg.header.stamp) for _, _, msg in read_messages(bag, image_topics, short_reads)}
+              if image_topics else set())
+    reference_set = _first_reference_set(bag, short_reads) if REFERENCE_TOPIC in topics else ""
     if not reference_set and map_bag is not None:
-        reference_set = _first_reference_set(map_bag)
+        reference_set = _first_reference_set(map_bag, short_reads)
     return BagContents(bag, False, bool(image_topics), reference_set, frozenset(stamps))
 
 
@@ -109,13 +110,13 @@ def _name(datasets: list[Dataset]) -> None:
         d.name = name
 
 
-def plan(bags: list[Path], map_bag: Path | None = None) -> list[Dataset] | None:
+def plan(bags: list[Path], map_bag: Path | None = None, short_reads: Reads = None) -> list[Dataset] | None:
     """The datasets of `bags` when there are several; None when they form one dataset (or a bag cannot
     be read, which the single-dataset path then reports as it always does)."""
     if len(bags) < 2:
         return None
     try:
-        contents = [scan(b, map_bag) for b in bags]
+        contents = [scan(b, map_bag, short_reads) for b in bags]
     except (BagError, OSError):
         return None
     datasets = group(contents)
@@ -154,7 +155,8 @@ def merge(ballots: BallotTable, computed: BallotTable, order: list[str]) -> Ball
         warnings.append(f"the ground truth of the ballots bags and of the dataset bag differ on {differ} frames; "
                         "the ballots bags' is used")
     return BallotTable(list(order), ballots.stamps, ids, scores, ballots.reference_set,
-                       max(ballots.reference_count, computed.reference_count), truth, warnings)
+                       max(ballots.reference_count, computed.reference_count), truth, warnings,
+                       ballots.damaged_images + computed.damaged_images)
 
 
 def load_mixed(ballots: BallotTable, image_bag: Path, techniques: list[str], compute: Any) -> BallotTable:

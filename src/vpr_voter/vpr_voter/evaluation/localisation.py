@@ -119,9 +119,11 @@ def markdown(section: Mapping[str, Any]) -> list[str]:
     return lines + [""]
 
 
-def for_report(bags: Sequence, map_bag, table, rows: Sequence[Mapping[str, Any]], ks: Sequence[int]) -> dict[str, Any] | None:
+def for_report(bags: Sequence, map_bag, table, rows: Sequence[Mapping[str, Any]], ks: Sequence[int],
+               short_reads=None) -> dict[str, Any] | None:
     """The report's localisation section, or None when the map (`map_bag`, else the first bag holding
-    references) has no poses or no frame has a true pose (/vpr/query/pose in any of `bags`)."""
+    references) has no poses or no frame has a true pose (/vpr/query/pose in any of `bags`); `short_reads`:
+    see `vpr_msgs_py.bags.read_messages`."""
     from vpr_msgs_py.bags import topics_of
     from vpr_msgs_py.dataset import QUERY_POSE_TOPIC, REFERENCE_TOPIC
     from vpr_msgs_py.dataset_bags import read_map_poses, read_query_poses
@@ -129,11 +131,11 @@ def for_report(bags: Sequence, map_bag, table, rows: Sequence[Mapping[str, Any]]
     source = map_bag or next((b for b in bags if REFERENCE_TOPIC in topics_of(b)), None)
     if source is None:
         return None
-    places = read_map_poses(source)
+    places = read_map_poses(source, short_reads)
     query_poses: dict[int, Any] = {}
     for bag in bags:
         if QUERY_POSE_TOPIC in topics_of(bag):
-            query_poses.update(read_query_poses(bag))
+            query_poses.update(read_query_poses(bag, short_reads))
     if not places.posed or not any(int(s) in query_poses for s in table.stamps):
         return None
     top1 = {int(k): table.ids[:, :, 0] for k in ks}

@@ -6,10 +6,12 @@ the files vpr-evaluate wrote there and, while a run is still writing, that run's
 id). `--out NAME` may name a new folder, an empty one, or an earlier report: a folder with the
 marker holding only the files the marker lists. Anything else is refused before any computing.
 Staging folders left by a killed run (with the marker, and their writer gone) are removed by the
-next run into the same folder; others are left alone.
+next run into the same folder; others are left alone. A write that fails (a full disk, say) removes
+the staging folder and is one `cannot_write` line.
 """
 from __future__ import annotations
 
+import errno
 import json
 import os
 import secrets
@@ -90,8 +92,21 @@ def new_staging(out: Path) -> Path:
             break
         except FileExistsError:
             continue
-    write_marker(staging, [], writer=True)
+    try:
+        write_marker(staging, [], writer=True)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
     return staging
+
+
+def cannot_write(what: str, error: OSError) -> EvaluationError:
+    """The one-line error of a failed write of `what` (e.g. "the report DIR"): why, and in which file."""
+    full = error.errno in (errno.ENOSPC, errno.EDQUOT)
+    why = "no space left on the device" if error.errno == errno.ENOSPC else error.strerror or str(error)
+    file = f" (writing {Path(error.filename).name})" if error.filename else ""
+    advice = "free some space, or write elsewhere" if full else "check that the folder is writable"
+    return EvaluationError(f"cannot write {what}: {why}{file}; nothing was written: {advice}")
 
 
 def remove_stale_staging(out: Path) -> list[Path]:

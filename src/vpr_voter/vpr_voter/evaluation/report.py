@@ -11,16 +11,17 @@ import csv
 import json
 import shutil
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from vpr_msgs_py.bags import ShortRead
 from vpr_voter.evaluation import significance, stages
-from vpr_voter.evaluation.ballots import BallotTable
+from vpr_voter.evaluation.ballots import BallotTable, DamagedImage
 from vpr_voter.evaluation.figures import caption, write_figures
 from vpr_voter.evaluation.html import write_html
 from vpr_voter.evaluation.metrics import correct_matches, oracle_bound, pr_curve, recall_at_n
-from vpr_voter.evaluation.output import check_output, commit, new_staging
+from vpr_voter.evaluation.output import cannot_write, check_output, commit, new_staging
 from vpr_voter.result import BatchResult
 from vpr_voter.rules import RULES
 from vpr_voter.voting import DEFAULT_FALLBACK_RULE, vote_batch
@@ -120,10 +121,12 @@ def evaluate(table: BallotTable, rules: list[str], ks: list[int], tie_break: str
 def write_report(out: Path, summary: dict[str, Any], rows: list[dict[str, Any]], extra: dict[str, Any] | None = None,
                  writers: Mapping[str, Callable[[Path], None]] | None = None) -> Path:
     """Write report.json, decisions.csv, summary.md, figures and `writers`' files ({name: write(path)})
-    into `out` atomically (see `output`); returns the folder written."""
+    into `out` atomically (see `output`); returns the folder written. A failed write (a full disk) is an
+    EvaluationError naming `out`, the staging folder removed."""
     out = check_output(out)
-    staging = new_staging(out)
+    staging: Path | None = None
     try:
+        staging = new_staging(out)
         report = dict(summary, **(extra or {}))
         (staging / "report.json").write_text(json.dumps(report, sort_keys=True, indent=1) + "\n")
         with open(staging / "decisions.csv", "w", newline="") as f:
@@ -137,8 +140,11 @@ def write_report(out: Path, summary: dict[str, Any], rows: list[dict[str, Any]],
         for name, write in (writers or {}).items():
             write(staging / name)
         commit(staging, out)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
+    except BaseException as error:
+        if staging is not None:
+            shutil.rmtree(staging, ignore_errors=True)
+        if isinstance(error, OSError):
+            raise cannot_write(f"the report {out}", error) from error
         raise
     return out
 
@@ -148,6 +154,7 @@ def markdown(report: dict[str, Any], figures: list[str]) -> str:
              f"{report['frames']} queries, techniques: {', '.join(report['techniques'])}", ""]
     if not report["has_ground_truth"]:
         lines += ["**No ground truth in the input: accuracy, PR curves and McNemar tests are not reported.**", ""]
+    lines += damage_markdown(report.get("damaged_input"))
     for k, entry in report["by_k"].items():
         lines += [f"## K = {k}", ""]
         for rule, e in entry["rules"].items():
@@ -184,6 +191,36 @@ def markdown(report: dict[str, Any], figures: list[str]) -> str:
     lines += stages.markdown(report)
     lines += [f"![{name}]({name})" for name in figures if not any(name.endswith(f"_k{k}.png") for k in report["by_k"])]
     return "\n".join(lines) + "\n"
+
+
+def damaged_input(short_reads: Sequence[ShortRead], images: Sequence[DamagedImage]) -> dict[str, Any] | None:
+    """The report's account of damaged input it went on with: bags read short (one entry per bag) and
+    images used as they decoded although their JPEG structure is broken; None when there is none."""
+    if not short_reads and not images:
+        return None
+    bags = [{"bag": str(s.bag), "read": s.read_total, "expected": s.expected_total, "error": s.error,
+             "topics": {t: {"read": s.read[t], "expected": n} for t, n in sorted(s.expected.items())}}
+            for s in short_reads]
+    return {"partial_bags": bags, "images": [image.as_json() for image in images]}
+
+
+def damage_markdown(damage: Mapping[str, Any] | None) -> list[str]:
+    if not damage:
+        return []
+    lines = ["## Damaged input", ""]
+    if damage["partial_bags"]:
+        lines += ["Bags read only in part (`--allow-partial`): the report covers the messages read.", ""]
+        for bag in damage["partial_bags"]:
+            topics = ", ".join(f"{t} {c['read']} of {c['expected']}" for t, c in bag["topics"].items())
+            lines.append(f"- {bag['bag']}: {bag['read']} of {bag['expected']} messages read ({topics})"
+                         + (f"; the reader stopped with {bag['error']}" if bag["error"] else ""))
+        lines.append("")
+    if damage["images"]:
+        lines += [f"{len(damage['images'])} images used as they decoded although their JPEG structure is broken "
+                  "(libjpeg fills what it cannot read):", ""]
+        lines += [f"- {e['image']} {e['index']}" + (f" (frame {e['stamp_ns']} ns)" if e["stamp_ns"] is not None else "")
+                  + f" of {e['bag']}: {e['problem']}" for e in damage["images"]] + [""]
+    return lines
 
 
 def metrics_table(what: str, items: Mapping[str, Mapping[str, Any]]) -> list[str]:
