@@ -5,6 +5,7 @@ from __future__ import annotations
 from vpr_msgs_py.parameters import Param
 from vpr_msgs_py.topics import Topic
 from vpr_technique_nodes import registry
+from vpr_technique_nodes.featureless import MIN_CONTRAST, SMALL
 
 IMAGE_TOPIC = "vpr/query/image"
 COMPRESSED_IMAGE_TOPIC = "vpr/query/image/compressed"
@@ -20,6 +21,9 @@ COMMON_PARAMETERS: tuple[Param, ...] = (
     Param("max_delay", 0.25, "seconds a frame may wait for the technique while a newer one waits behind it; "
           "older ones are skipped with an abstention (the technique is behind the camera)", minimum=0.0,
           maximum=3600.0),
+    Param("min_contrast", MIN_CONTRAST, "grey levels: a frame whose contrast (standard deviation of its grey image "
+          f"averaged to {SMALL[0]} x {SMALL[1]} pixels) is below it is featureless, an abstention (0: every frame "
+          "is ranked; a ranking whose two best scores tie is an abstention still)", minimum=0.0, maximum=255.0),
     Param("reference", "", "map: a dataset or map bag, or a folder of images (not needed by precomputed "
           "with a matrix)", when="configure"),
     Param("reference_set", "", "name of the map in ballots (empty: the bag's, or PARENT/FOLDER)", when="configure"),
@@ -70,8 +74,9 @@ TECHNIQUE_TOPICS: tuple[Topic, ...] = (
           f"keep last {RELIABLE_IMAGE_DEPTH} (image_qos)", "query images (parameter image_topic); with compressed:=true "
           f"`{COMPRESSED_IMAGE_TOPIC}`, sensor_msgs/msg/CompressedImage"),
     Topic("vpr/ballots", "vpr_msgs/msg/Ballot", "publishes", "reliable, keep last 100",
-          "one ballot per image, its header copied; an empty ballot (abstention) for a frame it skipped "
-          "or could not read (parameter ballot_topic)"),
+          "one ballot per image, its header copied; an empty ballot (abstention) for a frame it skipped, "
+          "could not read or found featureless (parameter ballot_topic)"),
     Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", "publishes", "reliable, keep last 10",
-          "1 Hz: frames received, answered, skipped (behind by more than max_delay), failed; compute time"),
+          "1 Hz: frames received, answered, featureless, skipped (behind by more than max_delay), failed; "
+          "compute time"),
 )

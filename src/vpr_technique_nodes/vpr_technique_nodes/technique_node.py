@@ -9,7 +9,9 @@ with compressed:=true); publishes vpr_msgs/Ballot on `vpr/ballots` with the imag
 and /diagnostics (1 Hz). A worker thread answers the frames in order; a frame that waited longer than
 `max_delay` with a newer one behind it (the technique is slower than the camera) is skipped with an
 abstention ballot (no ids), so the voter need not wait for it. No image can stop the node: any depth is converted to 8 bits, and a frame that
-fails is counted, logged (once per kind every 10 s) and answered with an abstention.
+fails is counted, logged (once per kind every 10 s) and answered with an abstention. A featureless frame
+(`featureless`: contrast below `min_contrast`, or a ranking tied at the top) is an abstention too,
+counted `featureless`.
 """
 from __future__ import annotations
 
@@ -42,7 +44,7 @@ DIAGNOSTICS_S = 1.0
 BALLOT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 IMAGE_QOS = {"sensor_data": qos_profile_sensor_data,
              "reliable": QoSProfile(depth=RELIABLE_IMAGE_DEPTH, reliability=ReliabilityPolicy.RELIABLE)}
-FRAME_COUNTS = ("received", "answered", "skipped", "failed")
+FRAME_COUNTS = ("received", "answered", "featureless", "skipped", "failed")
 
 
 def parameter_table(overrides: dict[str, Any]) -> tuple:
@@ -85,7 +87,7 @@ class TechniqueNode(ManagedNode):
                 self.reference_set = refs.name
                 started = time.perf_counter()
                 cache = {"": None, "none": ""}.get(v["cache_dir"], v["cache_dir"])
-                cached = fit_cached(technique, refs.images, cache)
+                cached = fit_cached(technique, refs.images, cache, warn=self.get_logger().warning)
                 self.get_logger().info(
                     f"{technique.name}: {len(refs.images)} references of '{self.reference_set}' "
                     f"{'read from the cache' if cached else 'described'} in {time.perf_counter() - started:.2f} s")
@@ -153,7 +155,8 @@ class TechniqueNode(ManagedNode):
                 image = decode_compressed(msg.format, msg.data)
             else:
                 image = decode_image(msg.encoding, msg.height, msg.width, msg.step, msg.data, msg.is_bigendian)
-            ranking = self.technique.rank(Query(image, stamp_to_ns(msg.header.stamp)), self.values["top_k"])
+            self.technique.min_contrast = self.values["min_contrast"]
+            ranking = self.technique.vote(Query(image, stamp_to_ns(msg.header.stamp)), self.values["top_k"])
         except ImageError as error:
             return self.fail(msg.header, error.kind, str(error))
         except TechniqueError as error:
@@ -162,7 +165,12 @@ class TechniqueNode(ManagedNode):
             return self.fail(msg.header, type(error).__name__, f"{type(error).__name__}: {error}")
         seconds = time.perf_counter() - started
         self.compute = (self.compute + [seconds])[-1000:]
-        self.counts["answered"] += 1
+        if ranking.abstention:
+            self.counts["featureless"] += 1
+            self.warn("featureless", f"{self.label}: a featureless frame ({ranking.abstention}): "
+                      "abstaining on such frames")
+        else:
+            self.counts["answered"] += 1
         self.publish(Ballot(header=msg.header, technique=self.label, reference_set=self.reference_set,
                             ids=ranking.ids.tolist(), scores=ranking.scores.tolist(), compute_time=float(seconds),
                             reference_count=int(self.technique.reference_count)))
@@ -186,7 +194,7 @@ class TechniqueNode(ManagedNode):
 
     def publish_diagnostics(self) -> None:
         counts = Counter(self.counts)
-        problems = [f"{counts[k] - self._reported[k]} frames {k}" for k in ("skipped", "failed")
+        problems = [f"{counts[k] - self._reported[k]} frames {k}" for k in ("featureless", "skipped", "failed")
                     if counts[k] > self._reported[k]]
         self._reported = counts
         recent = sorted(self.compute)

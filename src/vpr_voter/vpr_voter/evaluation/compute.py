@@ -14,7 +14,7 @@ without a ROS graph. `vpr-ballots` (into a ballots bag) and `vpr-evaluate BAG --
 """
 from __future__ import annotations
 
-import os
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,7 +25,6 @@ import numpy as np
 from vpr_voter.evaluation.ballots import EvaluationError
 
 QUERY_BATCH = 64  # queries described and compared at once by the dot-product techniques
-DESCRIBE_CHUNK = 256  # reference images described at once when the cache has no map
 
 
 @dataclass(frozen=True, eq=False)
@@ -109,50 +108,18 @@ def create(name: str, params: dict[str, Any]):
         raise EvaluationError(f"cannot run {name} in-process: {error}") from error
 
 
-def cache_path(technique, images: Sequence[np.ndarray], cache_dir: str | Path | None) -> Path | None:
-    """The descriptor cache file of `technique`'s map of `images` (None: cache_dir "" turns it off)."""
-    from vpr_technique_nodes.cache import cache_key, default_cache_dir
-
-    if cache_dir == "":
-        return None
-    folder = Path(cache_dir) if cache_dir else default_cache_dir()
-    return folder / f"{technique.name}-{cache_key(technique, images)}.npy"
-
-
 def fit_map(technique, images: Sequence[np.ndarray], cache_dir: str | Path | None = None) -> bool:
     """Fit `technique`'s reference map from the descriptor cache, or describe it in chunks and cache
-    it (the file the technique node reads); True when it came from the cache."""
+    it (`vpr_technique_nodes.cache.fit_cached`: the file the technique node reads); True when it came from the cache."""
+    from vpr_technique_nodes.cache import fit_cached
     from vpr_technique_nodes.technique import TechniqueError
 
     if len(images) == 0:
         raise EvaluationError(f"{technique.name}: the reference set is empty")
-    path = cache_path(technique, images, cache_dir)
-    if path is not None and path.is_file():
-        technique.fit(images, descriptors=np.load(path))
-        return True
     try:
-        first = np.asarray(technique.describe(images[:DESCRIBE_CHUNK]), np.float32)
-        descriptors = np.empty((len(images), first.shape[1]), np.float32)
-        descriptors[: len(first)] = first
-        for start in range(len(first), len(images), DESCRIBE_CHUNK):
-            descriptors[start : start + DESCRIBE_CHUNK] = technique.describe(images[start : start + DESCRIBE_CHUNK])
-        technique.fit(images, descriptors=descriptors)
+        return fit_cached(technique, images, cache_dir, warn=lambda text: print(f"warning: {text}", file=sys.stderr))
     except (TechniqueError, ValueError) as error:
         raise EvaluationError(f"{technique.name}: cannot describe the reference images: {error}") from error
-    if path is not None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        partial = path.with_suffix(f".{os.getpid()}.tmp.npy")
-        np.save(partial, descriptors)
-        os.replace(partial, path)
-    return False
-
-
-def batched(technique) -> bool:
-    """Whether `technique` ranks by the default similarity (so a batch of queries can share one product)."""
-    from vpr_technique_nodes.technique import Technique
-
-    kind = type(technique)
-    return kind.rank is Technique.rank and kind.nearest is Technique.nearest
 
 
 def rank_queries(technique, images: Sequence[np.ndarray], stamps: Sequence[int], k: int,
@@ -160,25 +127,18 @@ def rank_queries(technique, images: Sequence[np.ndarray], stamps: Sequence[int],
     """(Q, k) top ids (-1 padded) and scores of every query image against the fitted map."""
     from tqdm import tqdm
 
-    from vpr_technique_nodes.technique import Query, top_k
+    from vpr_technique_nodes.technique import Query
 
     ids = np.full((len(images), k), -1, np.int64)
     scores = np.zeros((len(images), k))
+    step = QUERY_BATCH if technique.batched else 1
     with tqdm(total=len(images), desc=technique.name, unit="query", disable=not progress, leave=leave) as bar:
-        if batched(technique):
-            for start in range(0, len(images), QUERY_BATCH):
-                block = technique.similarity(technique.describe(images[start : start + QUERY_BATCH]))
-                for row, similarities in enumerate(block):
-                    ranking = top_k(similarities, k)
-                    ids[start + row, : len(ranking.ids)] = ranking.ids
-                    scores[start + row, : len(ranking.ids)] = ranking.scores
-                bar.update(len(block))
-        else:
-            for f, image in enumerate(images):
-                ranking = technique.rank(Query(image, int(stamps[f])), k)
+        for start in range(0, len(images), step):  # `votes`: the node's ballots, featureless frames abstaining
+            chunk = [Query(image, int(stamps[start + i])) for i, image in enumerate(images[start : start + step])]
+            for f, ranking in enumerate(technique.votes(chunk, k), start):
                 ids[f, : len(ranking.ids)] = ranking.ids
                 scores[f, : len(ranking.ids)] = ranking.scores
-                bar.update(1)
+            bar.update(len(chunk))
     return ids, scores
 
 
