@@ -266,3 +266,198 @@ def test_configuration_changes_apply_from_the_next_ballot():
     sync.configure(replace(sync.config, timeout=0.5, min_voters=2))
     sync.add(ballot(6, "hog"), 1.0)
     assert sync.poll(1.6) == [] and sync.frames["dropped"] == 1
+
+
+# --- issue 23: what a peer on the ROS domain can do ---------------------------------------------------------
+
+
+def test_twenty_thousand_made_up_names_keep_the_tracked_techniques_and_the_statuses_bounded():
+    """Before: 20,000 random names grew the voter by 28 MiB and one /diagnostics array to 5,727 statuses."""
+    from vpr_voter.latency import LatencyWindow
+    from vpr_voter.voter_core import VoterCore, VotingSettings
+    from vpr_voter.voter_diagnostics import VoterDiagnostics
+
+    core = VoterCore(SyncConfig(timeout=0.5), VotingSettings(rule="plurality"))
+    sync, cap = core.sync, core.sync.config.max_techniques
+    decided, now = play(sync, 100 * S, 5, 0.0)
+    rng = np.random.default_rng(23)
+    names = ["".join(rng.choice(list("abcdefghijklmnopqrstuvwxyz"), 12)) for _ in range(20_000)]
+    for i, name in enumerate(names):
+        sync.add(ballot(100 * S + int(rng.integers(0, 10 * S)), name), now + i * 1e-5)
+        if i % 1000 == 999:
+            sync.reject(name)  # a malformed ballot of a new (untracked) name goes to the aggregate too
+    statuses = VoterDiagnostics("/voter").statuses(core, "plurality", LatencyWindow(4), LatencyWindow(4))
+    assert len(sync.tracked) == cap and set(TECHNIQUES) <= set(sync.tracked)  # the first names keep their places
+    assert len(sync.counts) <= cap and len(sync.seen) <= cap and len(sync.technique_newest) <= cap
+    assert len(statuses) == cap + 1 and sync.frames["technique_limit"] == len(names) + 20 - (cap - len(TECHNIQUES))
+    decisions = statuses[-1]
+    assert decisions.level == "WARN" and "technique_limit" in decisions.message
+    assert dict(decisions.values)["techniques_tracked"] == ", ".join(sorted(sync.tracked))
+    assert len(sync.events) == 1 and "technique_limit" in sync.events[0]
+    more, now = play(sync, 110 * S, 80, now + 1.0)  # the graph's own techniques still vote (once the names stop)
+    voted = {d.stamp_ns for d in more + sync.poll(now + 1.0) if set(TECHNIQUES) <= set(d.voters)}
+    assert {110 * S + i * S // 10 for i in range(60, 80)} <= voted
+
+
+def test_a_new_name_takes_the_place_of_a_long_silent_one_when_the_table_is_full():
+    sync = Synchroniser(SyncConfig(timeout=0.5, max_techniques=4))
+    for i, name in enumerate(("a", "b", "c", "d")):
+        sync.add(ballot(100 * S, name), 0.0 + i * 0.01)
+    sync.add(ballot(100 * S, "hog"), 1.0)  # every place taken by a live name: dropped
+    assert "hog" not in sync.tracked and sync.frames["technique_limit"] == 1
+    sync.add(ballot(101 * S, "b"), 70.0)
+    sync.add(ballot(101 * S, "hog"), 70.0)  # "a" has been silent for a minute: hog takes its place
+    assert sorted(sync.tracked) == ["b", "c", "d", "hog"] and "a" not in sync.counts and "a" not in sync.expected()
+
+
+def test_a_configured_voter_is_tracked_whatever_the_made_up_names_did():
+    sync = Synchroniser(SyncConfig(voters=TECHNIQUES, timeout=0.5, max_techniques=4))
+    for i in range(100):
+        sync.add(ballot(100 * S, f"made{i}"), 0.0)
+    assert sum(sync.counts[f"made{i}"]["unexpected"] for i in range(4)) == 4 and sync.frames["technique_limit"] == 96
+    decided, now = play(sync, 100 * S, 5, 0.1)
+    assert len(decided) == 5 and all(d.voters == ("cohog", "hog", "sad") for d in decided)
+
+
+def test_a_technique_name_longer_than_the_limit_is_not_tracked():
+    from vpr_voter.synchroniser import MAX_NAME_CHARS
+
+    sync = Synchroniser(SyncConfig(timeout=0.5))
+    assert sync.add(ballot(100 * S, "x" * (MAX_NAME_CHARS + 1)), 0.0) == [] and not sync.tracked
+    assert sync.frames["technique_limit"] == 1
+
+
+def rogue_first_then_the_graph(voters=(), rogue="rogue", techniques=TECHNIQUES):
+    """A ballot naming evil/ref, alone and first, then 10 frames of `techniques` naming corridor."""
+    sync = Synchroniser(SyncConfig(voters=voters, timeout=0.5))
+    sync.add(ballot(99 * S, rogue, ids=(7,), reference_set="evil/ref", reference_count=8), 0.0)
+    early = sync.poll(1.0)  # its frame timed out before any other ballot came
+    decided, now = play(sync, 100 * S, 10, 1.0, techniques=techniques)
+    return sync, early, decided + sync.poll(now + 1.0)
+
+
+@pytest.mark.parametrize("voters, rogue", [((), "rogue"), (TECHNIQUES, "hog")])
+def test_a_rogue_first_ballot_does_not_fix_the_reference_set(voters, rogue):
+    """Before: the first decided frame fixed the set: a lone rogue ballot locked out all 10 frames."""
+    sync, early, decided = rogue_first_then_the_graph(voters, rogue)
+    assert [d.stamp_ns for d in decided if d.voters == ("cohog", "hog", "sad")] == [100 * S + i * S // 10 for i in
+                                                                                    range(10)]
+    assert sync.reference_set == "corridor" and all(d.reference_set == "corridor" for d in decided)
+    assert sync.reference_count == 0  # the graph's ballots state none: the rogue's 8 was not learned
+
+
+def test_a_one_technique_graph_learns_its_reference_set_over_the_first_frames():
+    from vpr_voter.synchroniser import LEARN_FRAMES
+
+    sync = Synchroniser(SyncConfig(timeout=0.5))
+    out, now = [], 0.0
+    for i in range(10):
+        out += sync.add(ballot(100 * S + i * S // 10, "hog", reference_count=111), now)
+        now += 0.1
+        out += sync.poll(now)
+        if len(out) < LEARN_FRAMES:
+            assert sync.reference_set == "", len(out)
+    out += sync.poll(now + 1.0)
+    assert len(out) == 10 and all(d.reference_set == "corridor" and d.voters == ("hog",) for d in out)
+    assert sync.reference_set == "corridor" and sync.reference_count == 111
+
+
+def test_a_one_technique_graph_beside_a_rogue_set_waits_for_more_evidence_and_still_decides():
+    sync, early, decided = rogue_first_then_the_graph(techniques=("hog",))
+    assert sync.reference_set == ""  # one technique for each set: a tie
+    assert len(decided) == 10 and all(d.reference_set == "corridor" and d.voters == ("hog",) for d in decided)
+
+
+def test_many_techniques_fix_the_reference_set_at_the_first_frame():
+    sync = Synchroniser(SyncConfig(timeout=0.5))
+    decided, now = play(sync, 100 * S, 1, 0.0)
+    decided += sync.poll(now + 1.0)
+    assert len(decided) == 1 and sync.reference_set == "corridor"
+
+
+def rogue_ahead(sync, frames, offset_s=8.5, ratchet=True, now=0.0):
+    """hog, sad and cohog at 10 Hz, and a second publisher as "hog" every 0.1 s stamped `offset_s` ahead of
+    the newest stamp on the topic (its own included when `ratchet`, else the graph's)."""
+    decided, newest = [], 100 * S
+    for i in range(frames):
+        stamp = 100 * S + i * S // 10
+        for technique in TECHNIQUES:
+            decided += sync.add(ballot(stamp, technique), now)
+        newest = max(newest, stamp)
+        rogue = (newest if ratchet else stamp) + int(offset_s * S)
+        decided += sync.add(ballot(rogue, "hog", ids=(66,)), now + 0.05)
+        newest = max(newest, rogue) if ratchet else newest
+        now += 0.1
+        decided += sync.poll(now)
+    return decided, now
+
+
+@pytest.mark.parametrize("voters", [(), TECHNIQUES])
+def test_a_second_hog_stamping_ahead_cannot_push_the_graph_out(voters):
+    """Before: the rogue dragged the newest stamp ahead 8.5 s at a time: 49 of 50 frames were stamp jumps."""
+    sync = Synchroniser(SyncConfig(voters=voters, timeout=0.5))
+    decided, now = rogue_ahead(sync, 50)
+    graph = [d for d in decided if d.stamp_ns < 108 * S]
+    assert [d.stamp_ns for d in graph] == [100 * S + i * S // 10 for i in range(50)]
+    assert all(d.voters == ("cohog", "hog", "sad") and d.ballots[1].ids.tolist() == [1, 2] for d in graph)
+    assert sum(sync.counts[t]["stamp_jump"] for t in ("sad", "cohog")) == 0 and sync.counts["hog"]["stamp_jump"] >= 48
+
+
+def test_two_techniques_hold_the_stamp_jump_check_between_them():
+    """With two techniques the check runs from the interval between their newest stamps: one running
+    ahead (or behind) cannot push the other out."""
+    sync = Synchroniser(SyncConfig(timeout=0.5))
+    now, decided = 0.0, []
+    for i in range(60):
+        stamp = 100 * S + i * S // 10
+        decided += sync.add(ballot(stamp, "hog"), now)
+        decided += sync.add(ballot(stamp + 9 * S + i * S, "made"), now)  # runs ahead a second a frame
+        now += 0.1
+        decided += sync.poll(now)
+    decided += sync.poll(now + 1.0)
+    assert sync.counts["hog"]["stamp_jump"] == 0
+    assert [d.stamp_ns for d in decided if "hog" in d.voters] == [100 * S + i * S // 10 for i in range(60)]
+
+
+def test_two_publishers_under_one_name_are_counted_and_warned():
+    from vpr_voter.latency import LatencyWindow
+    from vpr_voter.voter_core import VoterCore, VotingSettings
+    from vpr_voter.voter_diagnostics import VoterDiagnostics
+
+    core = VoterCore(SyncConfig(voters=TECHNIQUES, timeout=0.5), VotingSettings(rule="plurality"))
+    diagnostics = VoterDiagnostics("/voter")
+    rogue_ahead(core.sync, 20, ratchet=False)  # hog's stamps go back and forth
+    statuses = {s.hardware_id: s for s in diagnostics.statuses(core, "plurality", LatencyWindow(4), LatencyWindow(4))}
+    assert core.sync.counts["hog"]["two_sources"] >= 10
+    assert statuses["hog"].level == "WARN" and "two_sources" in statuses["hog"].message
+    assert all(core.sync.counts[t]["two_sources"] == 0 and statuses[t].level == "OK" for t in ("sad", "cohog"))
+    assert len(core.sync.events) == 1 and "'hog'" in core.sync.events[0]
+
+
+def test_two_different_ballots_of_one_technique_for_one_stamp_are_two_sources():
+    sync = Synchroniser(SyncConfig(voters=("hog", "sad"), timeout=0.5))
+    sync.add(ballot(5, "hog", ids=(1, 2)), 0.0)
+    sync.add(ballot(5, "hog", ids=(1, 2)), 0.0)  # the same ballot again (a redelivery): a plain duplicate
+    assert sync.counts["hog"]["two_sources"] == 0 and sync.counts["hog"]["duplicate"] == 1
+    sync.add(ballot(5, "hog", ids=(9, 8)), 0.0)
+    sync.add(ballot(6, "sad", ids=(1, 2)), 0.0)
+    sync.add(ballot(6, "sad", ids=(1, 2), reference_set="elsewhere"), 0.0)
+    assert sync.counts["hog"]["two_sources"] == 1 and sync.counts["sad"]["two_sources"] == 1
+
+
+def test_one_source_with_jitter_reordering_and_a_bag_replay_restart_is_not_two_sources():
+    sync = Synchroniser(SyncConfig(timeout=0.5))
+    rng = np.random.default_rng(7)
+    now, out = 0.0, []
+    for play_no in range(2):  # the bag played twice
+        for i in range(60):
+            stamp = 100 * S + i * S // 10 + int(rng.integers(-30, 30)) * 1_000_000  # stamps 0.1 s +- 30 ms apart
+            for technique in rng.permutation(TECHNIQUES):  # arrivals in any order
+                out += sync.add(ballot(stamp, str(technique)), now + rng.uniform(0, 0.05))
+            if i % 20 == 10:  # the skip of a slow technique: an abstention out of order
+                out += sync.add(ballot(stamp - S // 10, "cohog", ids=()), now)
+            now += 0.1
+            out += sync.poll(now)
+        now += 1.0
+    assert sync.frames["resets"] == 1 and len(out) >= 110
+    assert all(sync.counts[t]["two_sources"] == 0 for t in TECHNIQUES)

@@ -1,5 +1,8 @@
 """The voter's /diagnostics as data: one status per technique and one for the decisions.
 
+The techniques reported are the synchroniser's tracked ones and the expected ones (so at most
+`max_techniques` besides `voters`); the decisions status lists the tracked ones (`techniques_tracked`).
+
 A status is WARN while something went wrong since the previous report (every counter below that grew),
 OK otherwise; its values always carry the totals since start. Latency is measured for every published
 frame from the arrival of its first ballot to the publish: complete frames and timed-out frames
@@ -18,14 +21,18 @@ from vpr_voter.synchroniser import FRAME_COUNTS, TECHNIQUE_COUNTS
 from vpr_voter.voter_core import VoterCore
 
 TECHNIQUE_PROBLEMS = ("missing", "late", "duplicate", "wrong_reference_set", "unexpected", "stamp_jump",
-                      "malformed", "oversized")
-FRAME_PROBLEMS = ("dropped", "evicted", "resets", "unseen", "fallback", "refused", "beyond_calibration")
+                      "malformed", "oversized", "two_sources")
+FRAME_PROBLEMS = ("dropped", "evicted", "resets", "unseen", "technique_limit", "fallback", "refused",
+                  "beyond_calibration")
 CORE_FRAME_COUNTS = ("fallback", "refused", "beyond_calibration")  # frame counts the voter core keeps
 EXPLAIN = {
     "missing": "frames decided without its ballot", "late": "ballots after their frame was decided",
     "duplicate": "second ballots for a frame", "wrong_reference_set": "ballots of another reference set",
     "unexpected": "ballots of a technique outside `voters`", "stamp_jump": "stamps beyond max_stamp_jump",
     "malformed": "ballots that break the Ballot contract", "oversized": "ballots longer than max_ids",
+    "two_sources": "ballots showing a second publisher under this name (two ballots for one stamp, or stamps "
+                   "going back and forth)",
+    "technique_limit": "ballots of new technique names dropped: as many as can be tracked are (set voters)",
     "dropped": "frames dropped with fewer than min_voters ballots", "evicted": "frames decided early (max_pending)",
     "resets": "stream jumps followed", "unseen": "frames no technique sent a ballot for (gaps in the stamps)",
     "fallback": "frames the rule refused, decided by fallback_rule", "refused": "frames no rule decided",
@@ -57,8 +64,10 @@ class VoterDiagnostics:
                  match_publishers: int = 1, match_subscribers: int = 0) -> list[Status]:
         out = []
         sync = core.sync
-        for technique in sorted(set(sync.counts) | set(sync.expected())):
-            counts = sync.counts[technique]
+        techniques = sorted(set(sync.tracked) | set(sync.expected()))
+        self._previous = {k: v for k, v in self._previous.items() if k in techniques or k == "<frames>"}
+        for technique in techniques:
+            counts = sync.counts.get(technique, Counter())
             recent = self._problems(technique, counts, TECHNIQUE_PROBLEMS)
             out.append(Status(f"{self.node_name}: ballots of {technique}", "WARN" if recent else "OK",
                               "; ".join(recent) if recent else "ok", technique,
@@ -71,6 +80,7 @@ class VoterDiagnostics:
         values += [("pending", str(len(sync.pending))), ("rule", rule), ("reference_set", sync.reference_set),
                    ("reference_count", str(sync.reference_count)), ("pose_suppressed", str(core.counts["pose_suppressed"])),
                ("match_subscribers", str(match_subscribers))]
+        values += [("techniques_tracked", ", ".join(sorted(sync.tracked)))]
         values += latency_values("latency_", complete) + latency_values("timed_out_latency_", timed_out)
         values += latency_values("sequence_stage_", core.sequence_seconds)
         out.append(Status(f"{self.node_name}: decisions", "WARN" if recent else "OK",
