@@ -74,6 +74,12 @@ def values(status) -> dict[str, str]:
     return {v.key: v.value for v in status.values}
 
 
+def latest(feeder, name_part: str) -> dict[str, str]:
+    """The key values of the newest status whose name holds `name_part` ({} before the first)."""
+    found = feeder.statuses(name_part)
+    return values(found[-1]) if found else {}
+
+
 @pytest.fixture
 def feeder(in_domain):
     f = Feeder()
@@ -109,9 +115,8 @@ def test_future_stamps_a_second_play_and_a_clock_reset_do_not_stop_decisions(gra
     assert "jumped back" in graph.log("voter")
     feeder.frames(START + 5 * S, 10)  # then 10 frames no technique answers (a stalled camera link) ...
     feeder.frames(START + 7 * S, 10)  # ... and the stream goes on
-    time.sleep(2.0)
-    decided = [values(s) for s in feeder.statuses(": decisions")]
-    assert decided[-1]["resets"] == "1" and decided[-1]["unseen"] == "10"  # counted and shown
+    feeder.recorder.wait_for(lambda: latest(feeder, ": decisions").get("unseen") == "10", 20, "10 frames counted unseen")
+    assert latest(feeder, ": decisions")["resets"] == "1"  # counted and shown
 
 
 def test_only_expected_voters_of_the_reference_set_count_and_bad_ballots_are_rejected(graph, feeder):
@@ -151,9 +156,9 @@ def test_only_expected_voters_of_the_reference_set_count_and_bad_ballots_are_rej
     assert third.reference_id == 5 and sorted(third.voters) == sorted(TECHNIQUES) and not third.abstained
     assert time.monotonic() - started < 10
     assert 0 < third.decision_latency < time.monotonic() - started
-    feeder.recorder.wait_for(lambda: feeder.statuses("ballots of hog"), 5, "diagnostics")
-    time.sleep(1.2)
-    counts = {name: values(feeder.statuses(f"ballots of {name}")[-1]) for name in ("made", "hog", "cohog")}
+    feeder.recorder.wait_for(lambda: latest(feeder, "ballots of cohog").get("abstained") == "2"
+                             and latest(feeder, "ballots of hog").get("oversized") == "1", 20, "the third frame's counts")
+    counts = {name: latest(feeder, f"ballots of {name}") for name in ("made", "hog", "cohog")}
     assert counts["made"]["unexpected"] == "1"
     assert counts["hog"]["wrong_reference_set"] == "1" and counts["hog"]["oversized"] == "1"
     assert counts["cohog"]["malformed"] == "1" and counts["cohog"]["abstained"] == "2"
@@ -192,9 +197,8 @@ def test_parameters_apply_from_the_next_frame_or_are_refused_with_the_reason(gra
     feeder.recorder.wait_for(lambda: feeder.matches(), 10, "a decision with the new voters and timeout")
     assert sorted(feeder.matches()[0].voters) == ["hog", "sad"] and list(feeder.matches()[0].missing) == []
     feeder.frames(START + S, 1, techniques=["hog"])  # one ballot, min_voters 2: dropped after 0.2 s
-    time.sleep(2.0)
-    assert len(feeder.matches()) == 1
-    assert values(feeder.statuses(": decisions")[-1])["dropped"] == "1"
+    feeder.recorder.wait_for(lambda: latest(feeder, ": decisions").get("dropped") == "1", 20, "the frame dropped")
+    assert len(feeder.matches()) == 1  # dropped, never decided
 
 
 def test_a_bad_start_parameter_ends_with_one_fatal_line_and_exit_code_2(graph):
@@ -222,8 +226,8 @@ def test_kemeny_frames_it_refuses_are_decided_by_the_fallback_rule(graph, feeder
     refused = [m for m in feeder.matches() if m.refused_rule == "kemeny"]
     assert refused and all(m.rule == "schulze" and m.reference_id >= 0 for m in refused)
     assert graph.procs["voter"].poll() is None
-    time.sleep(1.2)
-    assert int(values(feeder.statuses(": decisions")[-1])["fallback"]) == len(refused)
+    feeder.recorder.wait_for(lambda: latest(feeder, ": decisions").get("fallback") == str(len(refused)), 20,
+                             "the fallback count")
     warnings = [line for line in graph.log("voter").splitlines() if "refused a frame" in line]
     assert len(warnings) == 1 and "repeats at most every 60 s" in warnings[0]  # logged once per minute
 

@@ -38,7 +38,10 @@ def section() -> str:
         "",
         f"Diagnostics, per technique (`<node>: ballots of <technique>`): {technique_counts}. For the decisions "
         f"(`<node>: decisions`): {frame_counts}, `pending`, `rule`, `reference_set`, `reference_count`, "
-        "`pose_suppressed`, `match_subscribers` (readers matched to its match writer), and the latency from a frame's first ballot to its publish (`latency_p50_ms`, "
+        "`pose_suppressed`, `match_subscribers` (readers matched to its match writer), `techniques_tracked` (the "
+        "technique names whose ballots it keeps counts of: `voters`, and up to 64 others), `unrecorded` (decisions "
+        "the `record` file did not take: the disk is full, recording stopped), `sequence_refused` (frames the hmm "
+        "could not follow: the map's size is unknown), and the latency from a frame's first ballot to its publish (`latency_p50_ms`, "
         "`latency_p99_ms`, `latency_max_ms`, `latency_samples` over complete frames, the same with "
         "`timed_out_` for frames decided at their timeout; `n/a` without samples), and the time the sequence stage "
         "added to each frame it ran on (`sequence_stage_p50_ms`, `sequence_stage_p99_ms`, `sequence_stage_max_ms`, "
@@ -59,8 +62,9 @@ def section() -> str:
         "",
         "Diagnostics (`<node>: technique <name>`): `received`, `answered`, `skipped` (waited longer than "
         "`max_delay` with a newer frame behind it: an abstention was published), `failed` (and `failed_<kind>`: an abstention "
-        "was published), `compute_p50_ms`, `compute_max_ms`, `ballot_subscribers` (readers matched to its ballot "
-        "writer, the voter among them); WARN while frames were skipped or failed since the "
+        "was published), `featureless` (a frame without structure: contrast below `min_contrast`, or a ranking whose "
+        "two best scores tie; an abstention was published), `compute_p50_ms`, `compute_max_ms`, `ballot_subscribers` (readers matched to its ballot "
+        "writer, the voter among them); WARN while frames were skipped, featureless or failed since the "
         "previous report.",
         END,
     ])
