@@ -60,9 +60,7 @@ def test_bad_frames_are_skipped_with_one_warning_each_and_good_frames_still_get_
         for msg in bad + [good]:
             publisher.publish(msg)
             time.sleep(0.05)
-        recorder.wait_for(lambda: any(b.ids.tolist() for b in recorder.get("/vpr/ballots")), 20,
-                          "a ballot for the good frame")
-        time.sleep(0.5)
+        recorder.wait_for(lambda: len(recorder.get("/vpr/ballots")) >= 6, 20, "a ballot or abstention for each frame")
         ballots = recorder.get("/vpr/ballots")
         assert [b.header.stamp.sec for b in ballots] == [1, 2, 3, 4, 5, 9]
         assert all(len(b.ids) == 0 for b in ballots[:5])  # an abstention for each frame it could not read
@@ -129,8 +127,8 @@ def test_a_16_bit_png_does_not_stop_the_node_and_gets_a_ballot(graph):
         for stamp, image in ((1, deep), (2, deep[:, :, 0]), (3, (deep >> 8).astype(np.uint8))):
             msg = CompressedImage(format="png", data=cv2.imencode(".png", image)[1].tobytes())
             msg.header.stamp.sec = stamp
-            publisher.publish(msg)
-            time.sleep(0.5)  # one at a time: each is answered, none skipped
+            publisher.publish(msg)  # one at a time: each is answered, none skipped
+            recorder.wait_for(lambda: len(recorder.get("/vpr/ballots")) >= stamp, 30, f"the ballot of frame {stamp}")
         recorder.wait_for(lambda: len(recorder.get("/vpr/ballots")) >= 3, 30, "three ballots")
         ballots = recorder.get("/vpr/ballots")
         assert [b.header.stamp.sec for b in ballots] == [1, 2, 3] and all(len(b.ids) == 5 for b in ballots)
@@ -142,25 +140,25 @@ def test_a_16_bit_png_does_not_stop_the_node_and_gets_a_ballot(graph):
 
 def test_a_technique_slower_than_the_camera_answers_the_newest_frame_and_abstains_on_skipped_ones(graph):
     """Before: every frame was queued (or lost) and answered late; now each frame gets exactly one ballot:
-    frames that waited longer than max_delay (20 ms here) behind newer ones are skipped with an abstention."""
+    frames that waited longer than max_delay (20 ms here) behind newer ones are skipped with an abstention.
+    cohog compares each frame with every one of the 111 references region by region (about 1 ms each), so it
+    is slower than frames 2 ms apart on any machine."""
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Image
     from diagnostic_msgs.msg import DiagnosticArray
     from vpr_msgs.msg import Ballot
 
-    graph.technique("hog", technique="hog", reference=str(BAG), top_k=5, image_qos="reliable", max_delay=0.02)
+    graph.technique("cohog", technique="cohog", reference=str(BAG), top_k=5, image_qos="reliable", max_delay=0.02)
     recorder = Recorder({"/vpr/ballots": Ballot, "/diagnostics": DiagnosticArray})
     try:
         publisher = recorder.node.create_publisher(Image, "/vpr/query/image",
                                                    QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
-        wait_for_technique(recorder, publisher, "the hog node to subscribe")
+        wait_for_technique(recorder, publisher, "the cohog node to subscribe")
         frames = 40
-        for stamp in range(1, frames + 1):  # faster than hog's ~5 ms per frame
+        for stamp in range(1, frames + 1):  # far faster than cohog's ~100 ms per frame
             publisher.publish(image_msg(stamp))
             time.sleep(0.002)
-        recorder.wait_for(lambda: len(recorder.get("/vpr/ballots")) >= frames, 60,
-                          "one ballot per frame")
-        time.sleep(0.5)
+        settled(recorder, frames, 120)
         ballots = recorder.get("/vpr/ballots")
         stamps = [b.header.stamp.sec for b in ballots]
         assert sorted(stamps) == list(range(1, frames + 1))  # exactly one each
@@ -213,8 +211,94 @@ def test_a_burst_longer_than_ten_frames_loses_no_frame(graph):
         messages = [image_msg(stamp) for stamp in range(1, frames + 1)]
         for msg in messages:
             publisher.publish(msg)
-        recorder.wait_for(lambda: len(recorder.get("/vpr/ballots")) >= frames, 30, f"{frames} ballots")
-        time.sleep(0.5)
+        settled(recorder, frames, 60)
         assert sorted(b.header.stamp.sec for b in recorder.get("/vpr/ballots")) == list(range(1, frames + 1))
     finally:
         recorder.close()
+
+
+def settled(recorder: Recorder, frames: int, limit_s: float) -> None:
+    """Until the node has received `frames` frames and published a ballot or abstention for each (its
+    /diagnostics counts), and they all reached the recorder: no later ballot can come."""
+    def done() -> bool:
+        counts = diagnostic_values(recorder)
+        handled = sum(int(counts.get(k, 0)) for k in ("answered", "featureless", "skipped", "failed"))
+        return int(counts.get("received", 0)) == frames == handled and len(recorder.get("/vpr/ballots")) >= frames
+
+    recorder.wait_for(done, limit_s, f"a ballot or abstention for each of {frames} frames")
+
+
+def diagnostic_values(recorder: Recorder) -> dict[str, str]:
+    """The key/values of the technique's latest /diagnostics status."""
+    found = [dict((v.key, v.value) for v in s.values) for a in recorder.get("/diagnostics") for s in a.status
+             if ": technique " in s.name]
+    return found[-1] if found else {}
+
+
+def test_a_black_or_blank_frame_is_an_abstention_counted_featureless(graph):
+    """Before: a black frame was decided as place 0 (hog's all-zero scores rank 0, 1, 2, ...)."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import Image
+    from diagnostic_msgs.msg import DiagnosticArray
+    from vpr_msgs.msg import Ballot
+    from vpr_technique_nodes.reference import load_reference
+
+    graph.technique("hog", technique="hog", reference=str(BAG), top_k=5, image_qos="reliable")
+    recorder = Recorder({"/vpr/ballots": Ballot, "/diagnostics": DiagnosticArray})
+    try:
+        publisher = recorder.node.create_publisher(Image, "/vpr/query/image",
+                                                   QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+        wait_for_technique(recorder, publisher, "the hog node to subscribe")
+        black = np.zeros((120, 160, 3), np.uint8)
+        grey = np.clip(128 + np.random.default_rng(0).normal(0, 2, black.shape), 0, 255).astype(np.uint8)
+        real = cv2.cvtColor(load_reference(BAG).images[40], cv2.COLOR_BGR2RGB)
+        for stamp, image in enumerate((black, grey, real), start=1):
+            publisher.publish(image_msg(stamp, data=image.tobytes()))
+        recorder.wait_for(lambda: len(recorder.get("/vpr/ballots")) >= 3, 30, "three ballots")
+        ballots = {b.header.stamp.sec: b for b in recorder.get("/vpr/ballots")}
+        assert len(ballots[1].ids) == 0 and len(ballots[2].ids) == 0  # abstentions
+        assert ballots[3].ids.tolist()[0] == 40 and len(ballots[3].ids) == 5
+        recorder.wait_for(lambda: diagnostic_values(recorder).get("featureless") == "2", 10,
+                          "featureless 2 on /diagnostics")
+        assert diagnostic_values(recorder)["answered"] == "1"
+        statuses = [s for a in recorder.get("/diagnostics") for s in a.status if ": technique " in s.name]
+        assert any("2 frames featureless" in s.message for s in statuses)  # WARN in the report that counted them
+    finally:
+        recorder.close()
+    graph.stop("hog")
+    assert len([line for line in graph.log("hog").splitlines() if "featureless" in line]) == 1  # rate-limited
+
+
+def test_a_full_cache_folder_leaves_the_node_running_with_one_warning(graph, tmp_path):
+    """Before: cache_dir:= a tiny tmpfs stopped the node with FATAL "3965031 requested and 2016 written".
+    Root only (it mounts a 64 KiB tmpfs)."""
+    import os
+    import subprocess
+
+    from diagnostic_msgs.msg import DiagnosticArray
+    from helpers.graph import params
+
+    if os.geteuid() != 0:
+        pytest.skip("mounting a tmpfs needs root")
+    tiny = tmp_path / "tiny"
+    tiny.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(tiny)]).returncode != 0:
+        pytest.skip("cannot mount a tmpfs here")
+    try:
+        proc = graph.start("hog", "vpr_technique_nodes.technique_node", "--ros-args", "-r", "__node:=hog",
+                           *params(technique="hog", reference=str(BAG), cache_dir=str(tiny)))
+        recorder = Recorder({"/diagnostics": DiagnosticArray})
+        try:
+            recorder.wait_for(lambda: diagnostic_values(recorder) or proc.poll() is not None, 60,
+                              "the node's diagnostics (configured) or its exit")
+            assert proc.poll() is None, graph.log("hog")
+        finally:
+            recorder.close()
+        graph.stop("hog")
+        assert list(tiny.iterdir()) == []  # no partial cache file
+    finally:
+        subprocess.run(["umount", str(tiny)], check=True)
+    log = graph.log("hog")
+    warnings = [line for line in log.splitlines() if "WARN" in line]
+    assert len(warnings) == 1 and str(tiny) in warnings[0] and "no space left" in warnings[0].lower(), log
+    assert "FATAL" not in log and "described" in log
