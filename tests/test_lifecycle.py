@@ -187,3 +187,17 @@ def test_run_time_parameters_take_integers_for_floats_and_file_paths_are_read_on
         assert not victim.exists()
     finally:
         recorder.close()
+
+
+def test_an_empty_list_at_start_is_an_empty_list(graph):
+    """Before: `-p voters:=[]` (rclpy parses `[]` as an empty byte array) ended the voter with a traceback,
+    InvalidParameterTypeException 'expecting type STRING_ARRAY'."""
+    graph.voter("voter", voters=[])
+    recorder = Recorder({})
+    try:
+        manager = Manager(recorder)
+        recorder.wait_for(lambda: graph.procs["voter"].poll() is not None or manager.state("/voter") == "active", 60,
+                          "the voter active")
+        assert graph.procs["voter"].poll() is None and "Traceback" not in graph.log("voter"), graph.log("voter")
+    finally:
+        recorder.close()

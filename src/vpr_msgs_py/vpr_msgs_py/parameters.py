@@ -180,15 +180,22 @@ def declare_table(node: Any, table: Sequence[Param]) -> dict[str, Any]:
     values = {}
     for param in table:
         given = overrides.get(param.name)
+        empty_list = False
         if given is not None:  # check (and coerce, e.g. an integer for a float) before rclpy sees it
             value = check(param, given.value)
             overrides[param.name] = Parameter(param.name, value=value)
-        elif param.name in overrides and param.kind == "str_list":  # -p voters:=[] parses as "not set"
-            overrides[param.name] = Parameter(param.name, Parameter.Type.STRING_ARRAY, [])
+            empty_list = param.kind == "str_list" and not value
+        elif param.name in overrides and param.kind == "str_list":  # -p voters:=[] may parse as "not set"
+            empty_list = True
+        if empty_list:  # rclpy types an empty list as a byte array: declare without it, then set it typed
+            del overrides[param.name]
         default = list(param.default) if param.kind == "str_list" else param.default
         if param.kind == "str_list" and not default:
             declared = node.declare_parameter(param.name, Parameter.Type.STRING_ARRAY, descriptor(param))
         else:
             declared = node.declare_parameter(param.name, default, descriptor(param))
+        if empty_list and default:
+            node.set_parameters([Parameter(param.name, Parameter.Type.STRING_ARRAY, [])])
+            declared = node.get_parameter(param.name)
         values[param.name] = check(param, declared.value)
     return values
