@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import REPO, require_shared
-from helpers.robot_bag import CAMPUS
+from conftest import REPO
+from helpers.robot_bag import campus_folder
 from vpr_msgs_py.bags import BagError, read_messages
 from vpr_msgs_py.dataset import REFERENCE_TOPIC, image_order
 from vpr_msgs_py.dataset_bags import (read_map_poses, read_query_frames, read_query_poses, read_reference_map,
@@ -71,14 +71,14 @@ def test_a_map_bag_is_not_played_as_queries_and_a_ballots_bag_is_not_a_map():
 def test_technique_nodes_load_a_folder_in_the_importers_natural_order(tmp_path):
     from vpr_technique_nodes.reference import load_reference
 
-    require_shared(CAMPUS)
+    campus = campus_folder()
     for i in range(12):
-        shutil.copy(CAMPUS / f"image_{i}.png", tmp_path)
+        shutil.copy(campus / f"image_{i}.png", tmp_path)
     refs = load_reference(tmp_path)
     import cv2
 
-    assert np.array_equal(refs.images[10], cv2.imread(str(CAMPUS / "image_10.png"), cv2.IMREAD_COLOR))
-    assert np.array_equal(refs.images[2], cv2.imread(str(CAMPUS / "image_2.png"), cv2.IMREAD_COLOR))
+    assert np.array_equal(refs.images[10], cv2.imread(str(campus / "image_10.png"), cv2.IMREAD_COLOR))
+    assert np.array_equal(refs.images[2], cv2.imread(str(campus / "image_2.png"), cv2.IMREAD_COLOR))
 
 
 def test_natural_order_of_names():

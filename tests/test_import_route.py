@@ -8,8 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import require_shared
-from helpers.robot_bag import CAMPUS, campus_run
+from helpers.robot_bag import campus_folder, campus_run
 from vpr_msgs_py.bags import read_messages
 from vpr_msgs_py.dataset import (GROUND_TRUTH_TOPIC, MAP_ORIGIN_TOPIC, QUERY_COMPRESSED_TOPIC, QUERY_TOPIC,
                                  REFERENCE_TOPIC)
@@ -20,11 +19,6 @@ from vpr_voter.geometry import rotation_angle
 
 MAP_IMAGES = range(0, 24)
 ROUTE = ["--images", "/camera/image", "--poses", "/odom"]
-
-
-@pytest.fixture(autouse=True)
-def _campus():
-    require_shared(CAMPUS)
 
 
 def nothing_written(out: Path) -> bool:
@@ -186,7 +180,7 @@ def test_bad_options_and_maps_are_refused_before_anything_is_written(tmp_path, c
         assert message in capsys.readouterr().err, (argv, message)
         assert nothing_written(tmp_path / "q")
     unposed = tmp_path / "unposed"
-    assert import_main(["folder", str(CAMPUS), str(unposed)]) == 0
+    assert import_main(["folder", str(campus_folder()), str(unposed)]) == 0
     assert import_main([*run2, "--images", "/camera/image", "--poses", "/fix", "--map", str(unposed), "--gt-radius", "5"]) == 2
     assert "has no poses" in capsys.readouterr().err and nothing_written(tmp_path / "q")
 

@@ -4,14 +4,13 @@ from __future__ import annotations
 
 import errno
 import os
-import shutil
 import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from conftest import CORRIDOR, PRECOMPUTED, SHARED, require_shared
+from conftest import CORRIDOR, PRECOMPUTED, SHARED, corridor_jpegs, require_shared
 from vpr_msgs_py.bags import read_messages
 from vpr_msgs_py.dataset import (GROUND_TRUTH_TOPIC, QUERY_COMPRESSED_TOPIC, QUERY_TOPIC, REFERENCE_TOPIC,
                                  query_stamp_ns)
@@ -29,12 +28,12 @@ def bag_contents(bag: Path) -> dict[str, list]:
 
 def small_dataset(tmp_path: Path, names: list[str], truth_rows=None) -> Path:
     """A VPR-Bench-like folder from Corridor's first images, under `names` (queries and references)."""
-    source = sorted(require_shared(CORRIDOR / "query").glob("*.jpg"))
+    source = corridor_jpegs("query")  # the original JPEG files, from bags/corridor
     root = tmp_path / "toy"
     for kind in ("query", "ref"):
         (root / kind).mkdir(parents=True)
-        for name, path in zip(names, source):
-            shutil.copy(path, root / kind / name)
+        for name, data in zip(names, source):
+            (root / kind / name).write_bytes(data)
     rows = truth_rows if truth_rows is not None else [[i] for i in range(len(names))]
     truth = np.empty((len(rows), 2), dtype=object)
     for q, row in enumerate(rows):

@@ -7,8 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from conftest import require_shared
-from helpers.robot_bag import CAMPUS, campus_run
+from helpers.robot_bag import campus_run
 from vpr_voter.evaluation.localisation import (decision_errors, evaluate_localisation, pose_table, summarise,
                                                winners_from_rows)
 
@@ -62,7 +61,6 @@ def test_the_evaluator_runs_techniques_on_a_query_bag_against_a_map_and_reports_
     from vpr_voter.dataset_import import main as import_main
     from vpr_voter.evaluation.cli import main as evaluate_main
 
-    require_shared(CAMPUS)
     campus_run(range(0, 30)).write(tmp_path / "run1")
     campus_run(range(0, 30, 2), second_visit=True, offset=(0.8, -0.4), start_ns=1_800_000_000 * 10**9).write(tmp_path / "run2")
     route = ["--images", "/camera/image", "--poses", "/odom"]
@@ -86,7 +84,6 @@ def test_a_query_bag_without_a_map_is_refused_with_the_remedy(tmp_path, capsys):
     from vpr_voter.dataset_import import main as import_main
     from vpr_voter.evaluation.cli import main as evaluate_main
 
-    require_shared(CAMPUS)
     campus_run(range(0, 6)).write(tmp_path / "run1")
     route = ["--images", "/camera/image", "--poses", "/odom"]
     assert import_main(["route", str(tmp_path / "run1"), str(tmp_path / "map"), *route]) == 0

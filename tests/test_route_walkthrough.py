@@ -10,9 +10,8 @@ import time
 import numpy as np
 import pytest
 
-from conftest import require_shared
 from helpers.graph import Graph, Recorder, wait_until_matched
-from helpers.robot_bag import CAMPUS, campus_run
+from helpers.robot_bag import campus_run
 from vpr_msgs_py.dataset_bags import read_query_poses, read_reference_poses
 from vpr_msgs_py.stamps import stamp_to_ns
 from vpr_voter.dataset_import import main as import_main
@@ -36,7 +35,6 @@ def test_a_robot_bag_becomes_a_map_and_a_later_run_gets_poses_near_its_true_posi
     from geometry_msgs.msg import PoseWithCovarianceStamped
     from vpr_msgs.msg import PlaceMatch
 
-    require_shared(CAMPUS)
     campus_run(range(0, 36), image_topic="/camera/image/compressed").write(tmp_path / "mapping_run")
     campus_run(range(1, 36, 3), second_visit=True, offset=(0.8, -0.4), image_topic="/camera/image/compressed",
                start_ns=1_800_000_000 * 10**9).write(tmp_path / "later_run")

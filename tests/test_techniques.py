@@ -9,7 +9,8 @@ import cv2
 import numpy as np
 import pytest
 
-from conftest import CORRIDOR, PRECOMPUTED, require_shared
+from conftest import PRECOMPUTED, corridor_matrix, corridor_truth, require_shared
+from conftest import corridor_images as bundled_corridor_images
 from vpr_msgs_py.dataset import query_stamp_ns
 from vpr_technique_nodes import registry
 from vpr_technique_nodes.cache import fit_cached
@@ -20,20 +21,19 @@ from vpr_technique_nodes.technique import Query, TechniqueError, top_k
 
 
 def corridor_images(kind: str) -> list[np.ndarray]:
-    folder = require_shared(CORRIDOR / kind)
-    return [cv2.imread(str(p)) for p in sorted(folder.glob("*.jpg"))]
+    return bundled_corridor_images(kind)  # decoded from bags/corridor, which holds the original JPEGs
 
 
 def top1_accuracy(similarity: np.ndarray) -> float:
-    truth = np.load(CORRIDOR / "ground_truth_new.npy", allow_pickle=True, encoding="latin1")
-    return float(np.mean([np.argmax(row) in truth[q][1] for q, row in enumerate(similarity)]))
+    truth = corridor_truth()
+    return float(np.mean([np.argmax(row) in truth[q] for q, row in enumerate(similarity)]))
 
 
 def agreement(name: str) -> tuple[float, float, float]:
     technique = registry.create(name)
     technique.fit(corridor_images("ref"))
     ours = technique.similarity_matrix(corridor_images("query"))
-    theirs = load_vpr_bench_matrix(require_shared(PRECOMPUTED / {"hog": "HOG", "cohog": "CoHOG"}[name] / "precomputed_data_corrected.npy"))
+    theirs = corridor_matrix({"hog": "HOG", "cohog": "CoHOG"}[name])
     return float(np.corrcoef(ours.ravel(), theirs.ravel())[0, 1]), top1_accuracy(ours), top1_accuracy(theirs)
 
 
@@ -58,7 +58,7 @@ def test_hog_on_gray_images_is_what_vpr_bench_did_not_run():
     technique = registry.create("hog", color=False)
     technique.fit(corridor_images("ref"))
     ours = technique.similarity_matrix(corridor_images("query"))
-    theirs = load_vpr_bench_matrix(require_shared(PRECOMPUTED / "HOG" / "precomputed_data_corrected.npy"))
+    theirs = corridor_matrix("HOG")
     assert float(np.corrcoef(ours.ravel(), theirs.ravel())[0, 1]) < 0.97
 
 

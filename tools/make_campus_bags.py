@@ -35,6 +35,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=REPO / "bags" / "campus")
     args = parser.parse_args(argv)
+    if not CAMPUS.is_dir():  # the tests' stand-in made from bags/campus/map would make the bags from themselves
+        print(f"{CAMPUS} is missing: the bags are made from ../shared/data/route-campus (VPR_SHARED names another "
+              "shared folder)", file=sys.stderr)
+        return 1
     if args.out.exists():
         print(f"{args.out} exists already; remove it to make the bags again", file=sys.stderr)
         return 1

@@ -1,6 +1,7 @@
 """Synthetic robot recordings for the importer tests, written with rosbags (no ROS): a camera topic
 (Image or CompressedImage) and a pose topic (Odometry, PoseStamped, PoseWithCovarianceStamped or
-NavSatFix) at its own rate, along a route of posed images (route-campus by default).
+NavSatFix) at its own rate, along a route of posed images (route-campus by default: ../shared's, or where
+that is missing the same 72 places taken from the bundled map bag bags/campus/map, see `campus_folder`).
 
 The robot passes waypoint i (x, y, yaw) at time start + i * image_period and takes image i there; between
 waypoints it moves in a straight line and turns uniformly, and the pose topic samples that motion at
@@ -8,7 +9,11 @@ waypoints it moves in a straight line and turns uniformly, and the pose topic sa
 """
 from __future__ import annotations
 
+import atexit
 import csv
+import functools
+import shutil
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -16,17 +21,51 @@ from typing import Callable
 import cv2
 import numpy as np
 
-CAMPUS = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "route-campus"
+from conftest import REPO, SHARED
+
+CAMPUS = SHARED / "data" / "route-campus"
+CAMPUS_MAP = REPO / "bags" / "campus" / "map"
 START_NS = 1_700_000_000 * 1_000_000_000
 ORIGIN = (35.6812, 139.7671, 40.0)  # a geodetic origin for NavSatFix runs
 EARTH_R = 6_378_137.0
 
 
+def campus_is_real() -> bool:
+    """Whether `campus_folder` is ../shared's route-campus (the original PNGs), not the bag's copy."""
+    return CAMPUS.is_dir()
+
+
+@functools.cache
+def campus_folder() -> Path:
+    """A folder in route-campus's layout (image_N.png, N = 0..71, and data.csv: name, x, y, yaw per row):
+    ../shared's route-campus, or where that is missing one written once per test process to a temporary
+    folder from the bundled map bag: its references' JPEGs decoded to PNG (the originals as the bag's JPEG
+    re-encoding left them) and their poses (the bag's, interpolated from odometry at each image)."""
+    if campus_is_real():
+        return CAMPUS
+    from vpr_msgs_py.dataset_bags import read_reference_map
+    from vpr_voter.geometry import yaw_of
+
+    scratch = Path(tempfile.mkdtemp(prefix="vpr-tests-"))
+    atexit.register(shutil.rmtree, scratch, ignore_errors=True)
+    folder = scratch / "route-campus"
+    folder.mkdir()
+    found = read_reference_map(CAMPUS_MAP)
+    poses = np.array(found.poses, dtype=np.float64)
+    rows = []
+    for i, (image, (x, y), yaw) in enumerate(zip(found.images, poses[:, :2], yaw_of(poses[:, 3:]))):
+        cv2.imwrite(str(folder / f"image_{i}.png"), image)
+        rows.append(f"image_{i}.png,{float(x)!r},{float(y)!r},{float(yaw)!r}")
+    (folder / "data.csv").write_text("\n".join(rows) + "\n")
+    return folder
+
+
 def campus_route() -> tuple[list[Path], np.ndarray]:
-    """route-campus's image files in natural order and their (N, 3) x, y, yaw."""
-    rows = list(csv.reader(open(CAMPUS / "data.csv")))
+    """route-campus's image files (`campus_folder`) in natural order and their (N, 3) x, y, yaw."""
+    folder = campus_folder()
+    rows = list(csv.reader(open(folder / "data.csv")))
     rows.sort(key=lambda r: int(r[0].split("_")[1].split(".")[0]))
-    return [CAMPUS / r[0] for r in rows], np.array([[float(v) for v in r[1:4]] for r in rows])
+    return [folder / r[0] for r in rows], np.array([[float(v) for v in r[1:4]] for r in rows])
 
 
 def changed(image: np.ndarray, seed: int, shift: int = 4, gain: float = 0.8, bias: float = 12.0) -> np.ndarray:
