@@ -22,7 +22,8 @@ Layouts (each plays with `ros2 bag play` without idle gaps):
   original header stamp and logs the references 1 ms apart from the first one's stamp; a folder map
   has no stamps of its own and uses reference_stamp_ns.
 - query bag (`vpr-import route ... --map MAP`): queries with their original stamps (log time = header
-  stamp), their poses and the ground truth against MAP; the map stays in its own bag.
+  stamp), their poses and the ground truth against MAP; the map stays in its own bag. A folder's query
+  bag (`vpr-import folder ... --map MAP`) has no stamps of its own and uses query_stamp_ns.
 - ballots bag (`vpr-import ballots`): ballots and ground truth on the query-stamp grid.
 """
 from __future__ import annotations

@@ -8,6 +8,9 @@
         within R metres (and DEG degrees) of each
     vpr-import folder DIR MAP_OUT [--poses poses.csv] [--name NAME]
         a folder of images (natural order) with a CSV name,x,y,yaw or name,x,y,z,qx,qy,qz,qw -> a map bag
+    vpr-import folder DIR QUERY_OUT --poses poses.csv --map MAP_BAG --gt-radius R [--gt-angle DEG]
+        a later run's posed folder -> a query bag as route makes; folder images have no stamps, so the
+        queries are stamped on a fixed grid (the dataset layout's query stamps, 10 Hz)
     vpr-import dataset DATASET_DIR OUT_BAG [--name corridor] [--raw]
         a VPR-Bench folder (query/, ref/, ground_truth_new.npy) -> a dataset bag (map, then queries)
     vpr-import ballots PRECOMPUTED_DIR OUT_BAG --top-k 20 [--techniques A,B] [--ground-truth GT.npy]
@@ -53,12 +56,21 @@ def parser() -> argparse.ArgumentParser:
                    help="write a query bag with ground truth against this map bag")
     r.add_argument("--gt-radius", type=float, default=None, metavar="R", help="with --map: correct within R metres")
     r.add_argument("--gt-angle", type=float, default=None, metavar="DEG", help="with --map: and within DEG degrees of heading")
-    f = sub.add_parser("folder", help="image folder (+ poses CSV) -> map bag")
+    f = sub.add_parser("folder", help="image folder (+ poses CSV) -> map bag, or query bag with --map",
+                       description="A folder of images (+ poses CSV) -> a map bag, or with --map a query bag whose "
+                       "ground truth is the map's references within --gt-radius; folder images have no stamps, so "
+                       "the queries are stamped on a fixed grid (the dataset layout's query stamps, 10 Hz).")
     f.add_argument("folder", type=Path,
                    help="a folder of .jpg/.png images, numbered by the last integer or decimal in their names")
-    f.add_argument("out", type=Path, help="the map bag to write (a new folder)")
+    f.add_argument("out", type=Path, help="the map or query bag to write (a new folder)")
     f.add_argument("--poses", type=Path, default=None, help="CSV: name,x,y,yaw or name,x,y,z,qx,qy,qz,qw")
-    f.add_argument("--name", default="", help="the map's name (default: the folder's name)")
+    f.add_argument("--name", default="", help="the map's name (default: the folder's name; unused with --map)")
+    f.add_argument("--map", type=Path, default=None, dest="map_bag",
+                   help="write a query bag (needs --poses) with ground truth against this map bag; query i is "
+                   "stamped on a fixed grid (folder images have no stamps)")
+    f.add_argument("--gt-radius", type=float, default=None, metavar="R", help="with --map: correct within R metres")
+    f.add_argument("--gt-angle", type=float, default=None, metavar="DEG",
+                   help="with --map: and within DEG degrees of heading")
     d = sub.add_parser("dataset", help="VPR-Bench images and ground truth -> dataset bag")
     d.add_argument("dataset", type=Path)
     d.add_argument("out", type=Path)
@@ -79,7 +91,7 @@ def run(args: argparse.Namespace) -> ImportSummary:
         return import_route(args.bag, args.out, args.images, args.poses, args.keyframe_distance, args.keyframe_angle,
                             args.name, args.map_bag, args.gt_radius, args.gt_angle)
     if args.mode == "folder":
-        return import_folder(args.folder, args.out, args.poses, args.name)
+        return import_folder(args.folder, args.out, args.poses, args.name, args.map_bag, args.gt_radius, args.gt_angle)
     if args.mode == "dataset":
         return import_dataset(args.dataset, args.out, args.name or args.dataset.name, args.raw)
     return import_ballots(args.precomputed, args.out, args.top_k, [t for t in args.techniques.split(",") if t] or None,

@@ -1,9 +1,17 @@
-"""A folder of images, with an optional CSV of their poses, into a map bag.
+"""A folder of images, with an optional CSV of their poses, into a map bag; with --map, into a query bag.
 
 Images are numbered in natural order (the last integer or decimal in their names, `files.image_files`). The CSV has one
 row per image, `name,x,y,yaw` (metres, radians: a planar pose) or `name,x,y,z,qx,qy,qz,qw` (normalised); a header
 row, blank lines and `#` comments are skipped. Every row must name an image of the folder and every
 image must have a row.
+
+Map (`vpr-import folder DIR MAP [--poses CSV]`): image i is reference i, stamped `reference_stamp_ns`.
+Queries (`... DIR QUERIES --poses CSV --map MAP --gt-radius R [--gt-angle DEG]`): folder images have no
+stamps, so image i is the query stamped on a fixed grid, the dataset layout's `query_stamp_ns(i)` (10 Hz
+from QUERY_START_NS, header and log time), with its CSV pose on /vpr/query/pose and its ground truth: the
+map's references within R m (and DEG degrees) of that pose, empty for a query off the map (`route.QueryWriter`,
+shared with `vpr-import route`). The CSV's poses are taken to be in the map's frame; a map of GNSS fixes
+(an ENU frame) is refused.
 """
 from __future__ import annotations
 
@@ -12,12 +20,13 @@ import math
 from pathlib import Path
 
 from vpr_msgs_py.bags import BagWriter
-from vpr_msgs_py.dataset import REFERENCE_TOPIC, reference_stamp_ns
+from vpr_msgs_py.dataset import REFERENCE_TOPIC, query_stamp_ns, reference_stamp_ns
 from vpr_voter.geometry import quaternion_from_yaw
 from vpr_voter.importers import messages
 from vpr_voter.importers.errors import DatasetImportError, ImportSummary
 from vpr_voter.importers.files import decoded, image_files, image_format
 from vpr_voter.importers.output import check_new_output, staged_bag
+from vpr_voter.importers.route import COMPRESSED, QueryWriter, check_query_options, load_map
 
 Pose = tuple[float, float, float, float, float, float, float]
 
@@ -68,10 +77,21 @@ def read_pose_csv(path: Path) -> dict[str, Pose]:
     return poses
 
 
-def import_folder(folder: Path, out: Path, poses_csv: Path | None = None, name: str = "") -> ImportSummary:
-    """Image folder (+ poses CSV) -> map bag: one ReferenceImage per image, posed when the CSV is given."""
+def import_folder(folder: Path, out: Path, poses_csv: Path | None = None, name: str = "", map_bag: Path | None = None,
+                  gt_radius: float | None = None, gt_angle: float | None = None) -> ImportSummary:
+    """Image folder (+ poses CSV) -> map bag: one ReferenceImage per image, posed when the CSV is given; with
+    `map_bag`, a query bag instead: one query per image, ground truth against `map_bag` (module docstring)."""
     folder, out = Path(folder), Path(out)
+    check_query_options(map_bag, gt_radius, gt_angle)
+    if map_bag is not None and poses_csv is None:
+        raise DatasetImportError("--map needs --poses poses.csv: each query's ground truth comes from its pose")
     check_new_output(out)
+    the_map = load_map(Path(map_bag)) if map_bag is not None else None
+    if the_map is not None and the_map.origin is not None:
+        raise DatasetImportError(f"the map {map_bag} is in an ENU frame of GNSS fixes, but {poses_csv} holds x, y in a "
+                                 "map frame: the two runs' poses cannot be compared; import the later run with "
+                                 "vpr-import route --poses and its NavSatFix topic")
+    queries = QueryWriter(the_map, gt_radius, gt_angle) if the_map is not None else None
     summary = ImportSummary()
     files = image_files(folder, summary.notes)
     poses = read_pose_csv(poses_csv) if poses_csv is not None else None
@@ -91,12 +111,18 @@ def import_folder(folder: Path, out: Path, poses_csv: Path | None = None, name: 
     reference_set = f"{name or folder.name}/ref"
     with staged_bag(out) as target, BagWriter(target) as bag:
         t = bag.types
-        for ref_id, path in enumerate(files):
-            stamp = reference_stamp_ns(ref_id, len(files))
-            hdr = messages.header(t, stamp, "map")
-            image = messages.compressed_image(t, messages.header(t, stamp, "camera"), image_format(path), path.read_bytes())
-            msg = messages.reference_image(t, hdr, reference_set, ref_id, compressed=image,
+        for index, path in enumerate(files):
+            stamp = reference_stamp_ns(index, len(files)) if queries is None else query_stamp_ns(index)
+            camera = messages.header(t, stamp, "camera")
+            image = messages.compressed_image(t, camera, image_format(path), path.read_bytes())
+            if queries is not None:
+                queries.write(bag, stamp, COMPRESSED, image, poses[path.name])
+                continue
+            msg = messages.reference_image(t, messages.header(t, stamp, "map"), reference_set, index, compressed=image,
                                            place=None if poses is None else poses[path.name])
             bag.write(REFERENCE_TOPIC, "vpr_msgs/msg/ReferenceImage", msg, stamp)
-    summary.counts.update(references=len(files), posed=0 if poses is None else len(files))
+    if queries is not None:
+        queries.report(summary.counts, summary.notes)
+    else:
+        summary.counts.update(references=len(files), posed=0 if poses is None else len(files))
     return summary

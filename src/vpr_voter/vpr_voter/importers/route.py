@@ -47,7 +47,8 @@ def image_message(types, msgtype: str, msg, hdr):
     return messages.raw_image(types, hdr, msg.encoding, msg.height, msg.width, msg.step, msg.data, msg.is_bigendian)
 
 
-def _check_options(map_bag, gt_radius, gt_angle) -> None:
+def check_query_options(map_bag: Path | None, gt_radius: float | None, gt_angle: float | None) -> None:
+    """Refuse --map without --gt-radius (or the reverse), a radius <= 0 and an angle outside (0, 180]."""
     if map_bag is None and (gt_radius is not None or gt_angle is not None):
         raise DatasetImportError("--gt-radius and --gt-angle need --map MAP_BAG (the map the ground truth indexes)")
     if map_bag is not None and gt_radius is None:
@@ -58,7 +59,8 @@ def _check_options(map_bag, gt_radius, gt_angle) -> None:
         raise DatasetImportError(f"--gt-angle {gt_angle}: the angle must be in (0, 180] degrees (e.g. 45)")
 
 
-def _load_map(map_bag: Path) -> MapPoses:
+def load_map(map_bag: Path) -> MapPoses:
+    """The poses of the map a query bag's ground truth indexes; a bag that is not a map, or has no poses, is refused."""
     try:
         found = read_map_poses(map_bag)
     except BagError as error:
@@ -69,22 +71,54 @@ def _load_map(map_bag: Path) -> MapPoses:
     return found
 
 
+class QueryWriter:
+    """Writes a query bag, one query at a time (layout: `vpr_msgs_py.dataset`): its image, its pose on
+    /vpr/query/pose in the map's frame and its ground truth, all stamped (header and log time) alike. The
+    ground truth is the map's references within `radius` m (and `angle_deg` degrees) of the pose
+    (`ground_truth.PlacesNear`); a query with none (off the map) gets an empty one: no match exists."""
+
+    def __init__(self, the_map: MapPoses, radius: float, angle_deg: float | None = None) -> None:
+        self.map, self.places = the_map, PlacesNear(the_map.poses, radius, angle_deg)
+        self.radius, self.angle = radius, angle_deg
+        self.count = self.without_match = 0
+
+    def write(self, writer: BagWriter, stamp: int, image_type: str, image, pose) -> None:
+        """Query number `count`: `image` a message of `image_type` (Image or CompressedImage) at `pose`
+        (x, y, z, qx, qy, qz, qw)."""
+        topic = QUERY_COMPRESSED_TOPIC if image_type == COMPRESSED else QUERY_TOPIC
+        writer.write(topic, image_type, image, stamp)
+        writer.write(QUERY_POSE_TOPIC, "geometry_msgs/msg/PoseStamped",
+                     messages.pose_stamped(writer.types, stamp, self.map.frame_id, pose), stamp)
+        correct = self.places.correct_ids(pose)
+        self.without_match += not correct
+        write_truth(writer, stamp, self.count, self.map.reference_set, correct)
+        self.count += 1
+
+    def report(self, counts: dict, notes: list[str]) -> None:
+        """Add the query counts to `counts`, and to `notes` how many queries have no reference within the radius."""
+        counts.update(queries=self.count, queries_without_a_reference_within_radius=self.without_match)
+        if self.without_match:
+            notes.append(f"{self.without_match} of {self.count} queries have no reference within {self.radius} m"
+                         + (f" and {self.angle} degrees" if self.angle else "")
+                         + " (empty ground truth: no match exists)")
+
+
 def import_route(bag: Path, out: Path, images_topic: str, poses_topic: str, keyframe_distance: float = 0.0,
                  keyframe_angle: float = 0.0, name: str = "", map_bag: Path | None = None,
                  gt_radius: float | None = None, gt_angle: float | None = None) -> ImportSummary:
     """Robot bag -> map bag (no `map_bag`) or query bag with ground truth against `map_bag`."""
     bag, out = Path(bag), Path(out)
-    _check_options(map_bag, gt_radius, gt_angle)
+    check_query_options(map_bag, gt_radius, gt_angle)
     try:
         selector = KeyframeSelector(keyframe_distance, keyframe_angle)
     except ValueError as error:
         raise DatasetImportError(f"--keyframe-distance / --keyframe-angle: {error}") from error
     check_new_output(out)
-    the_map = _load_map(Path(map_bag)) if map_bag is not None else None
-    places = PlacesNear(the_map.poses, gt_radius, gt_angle) if the_map is not None else None
+    the_map = load_map(Path(map_bag)) if map_bag is not None else None
+    queries = QueryWriter(the_map, gt_radius, gt_angle) if the_map is not None else None
     summary = ImportSummary()
     counts = dict(images=0, before_poses=0, after_poses=0, between_keyframes=0, repeated_stamps=0)
-    kept, without_match, seen = 0, 0, set()
+    kept, seen = 0, set()
     with RobotBag(bag) as robot:
         image_type = robot.check(images_topic, IMAGE_TYPES, "--images")
         pose_type = robot.check(poses_topic, POSE_TYPES, "--poses")
@@ -132,14 +166,8 @@ def import_route(bag: Path, out: Path, images_topic: str, poses_topic: str, keyf
                     writer.write(REFERENCE_TOPIC, "vpr_msgs/msg/ReferenceImage", reference, log_ns)
                 else:
                     seen.add(stamp)
-                    hdr = messages.header(t, stamp, camera)
-                    topic = QUERY_COMPRESSED_TOPIC if image_type == COMPRESSED else QUERY_TOPIC
-                    writer.write(topic, image_type, image_message(t, image_type, msg, hdr), stamp)
-                    writer.write(QUERY_POSE_TOPIC, "geometry_msgs/msg/PoseStamped",
-                                 messages.pose_stamped(t, stamp, the_map.frame_id, pose[0]), stamp)
-                    correct = places.correct_ids(pose[0])
-                    without_match += not correct
-                    write_truth(writer, stamp, kept, the_map.reference_set, correct)
+                    queries.write(writer, stamp, image_type,
+                                  image_message(t, image_type, msg, messages.header(t, stamp, camera)), pose[0])
                 kept += 1
             if counts["images"] == 0:
                 raise DatasetImportError(f"{images_topic} of {bag} holds no images")
@@ -148,12 +176,10 @@ def import_route(bag: Path, out: Path, images_topic: str, poses_topic: str, keyf
                     f"no image of {images_topic} lies within the poses of {poses_topic}: images from {first_image} to "
                     f"{last_image} ns, poses from {stream.span[0]} to {stream.span[1]} ns; record poses before and "
                     "after the images (or check that both topics use one clock)")
-    counts["references" if the_map is None else "queries"] = kept
-    if the_map is not None:
-        counts["queries_without_a_reference_within_radius"] = without_match
-        if without_match:
-            summary.notes.append(f"{without_match} of {kept} queries have no reference within {gt_radius} m"
-                                 + (f" and {gt_angle} degrees" if gt_angle else "") + " (empty ground truth: no match exists)")
+    if queries is None:
+        counts["references"] = kept
+    else:
+        queries.report(counts, summary.notes)
     dropped = counts["before_poses"] + counts["after_poses"]
     if dropped:
         summary.notes.append(f"{dropped} images outside the poses' span were dropped ({counts['before_poses']} before "
