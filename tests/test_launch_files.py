@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import configparser
 import importlib.util
+import re
 import shlex
 import signal
 import subprocess
@@ -207,64 +208,114 @@ def test_vpr_launch_refuses_a_bad_config_in_one_line_with_exit_code_2(tmp_path, 
     assert err.startswith("vpr-launch: ") and "\n" not in err and "'hog'" in err
 
 
+@pytest.mark.parametrize("config, overrides, bad, valid", [
+    (CONFIG, {"rule": "condorset"}, "'condorset'", "condorcet"),
+    ("techniques: [{technique: hgo}]", {}, "'hgo'", "hog"),
+    ("techniques: [{technique: hog, toop_k: 3}]", {}, "'toop_k'", "top_k"),
+    ("techniques: [{technique: sad, top_k: 0}]", {}, "got 0", "in [1, 100000]"),
+    ("techniques: [{technique: hog}]\nvoter: {timeout: fast}", {}, "'fast'", "a number"),
+    ("techniques: [{technique: hog}]\nvoter: {image_qos: reliable}", {}, "'image_qos'", "min_voters"),
+])
+def test_every_value_is_checked_against_the_nodes_parameter_tables_before_anything_starts(
+        tmp_path, monkeypatch, capsys, config, overrides, bad, valid):
+    if not isinstance(config, Path):
+        (tmp_path / "c.yaml").write_text(f"bag: {BAG}\n{config}\n")
+        config = tmp_path / "c.yaml"
+    with pytest.raises(GraphError, match=re.escape(bad)):
+        build(with_overrides(load_config(config), **overrides), base=config.parent)
+    started = []
+    monkeypatch.setattr(subprocess, "Popen", lambda *a, **k: started.append(a) or pytest.fail("a process started"))
+    args = [str(config)] + (["--set-rule", overrides["rule"]] if overrides else [])
+    assert launcher.main(args) == 2 and started == []
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("vpr-launch: ") and "\n" not in err and bad in err and valid in err
+
+
 @pytest.mark.ros
-def test_vpr_launch_waits_for_the_voter_to_subscribe_before_it_plays(in_domain):
-    """The voter may take long to start (map, compiled rules): the player starts once the voter itself,
-    not any other subscriber, takes ballots."""
-    import rclpy
-    from vpr_msgs.msg import Ballot
-
-    voter = corridor(namespace="/robot9").voter
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    other = rclpy.create_node("monitor", namespace="/robot9", context=context)
-    late_voter = rclpy.create_node(voter.name, namespace=voter.namespace, context=context)
-    try:
-        other.create_subscription(Ballot, "/robot9/vpr/ballots", lambda msg: None, 10)
-        assert not launcher.wait_for_subscription(voter, "/robot9/vpr/ballots", 1.0, lambda: True)
-        late_voter.create_subscription(Ballot, "vpr/ballots", lambda msg: None, 10)
-        assert launcher.wait_for_subscription(voter, "/robot9/vpr/ballots", 30, lambda: True)
-        assert not launcher.wait_for_subscription(voter, "/robot9/vpr/other", 30, lambda: False)  # a node died: no wait
-    finally:
-        other.destroy_node()
-        late_voter.destroy_node()
-        context.try_shutdown()
-
-
-@pytest.mark.ros
-def test_vpr_launch_plays_once_every_technique_reports_its_ballots_matched(in_domain):
-    """Seen in the graph is not matched: vpr-launch waits for each technique's `ballot_subscribers` too."""
+def test_readiness_follows_the_lifecycle_state_and_the_ballot_readers(in_domain):
+    """A node is ready when active (asked of its get_state service), a technique once its ballots have a
+    reader (its /diagnostics): not when it merely exists or subscribes."""
     import threading
 
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.lifecycle import LifecycleNode
 
-    technique = corridor(namespace="/robot9").techniques[0]
+    graph = corridor(namespace="/robot9")
+    technique, voter = graph.techniques[0], graph.voter
     context = rclpy.Context()
     rclpy.init(context=context)
+    fake_voter = LifecycleNode(voter.name, namespace=voter.namespace, context=context)
     fake = rclpy.create_node(technique.name, namespace=technique.namespace, context=context)
     publisher = fake.create_publisher(DiagnosticArray, "/diagnostics", 10)
     readers = {"n": "0"}
+
+    def report() -> None:  # as a technique node does
+        status = DiagnosticStatus(name=f"{technique.full_name}: technique sad",
+                                  values=[KeyValue(key="ballot_subscribers", value=readers["n"])])
+        publisher.publish(DiagnosticArray(status=[status]))
+
+    fake.create_timer(0.2, report)
+    executor = SingleThreadedExecutor(context=context)
+    for node in (fake_voter, fake):
+        executor.add_node(node)
     running = True
 
-    def report() -> None:  # as a technique node does, at 5 Hz here
+    def spin() -> None:
         while running:
-            status = DiagnosticStatus(name=f"{technique.full_name}: technique sad",
-                                      values=[KeyValue(key="ballot_subscribers", value=readers["n"])])
-            publisher.publish(DiagnosticArray(status=[status]))
-            time.sleep(0.2)
+            executor.spin_once(timeout_sec=0.05)
 
-    thread = threading.Thread(target=report, daemon=True)
+    thread = threading.Thread(target=spin, daemon=True)
     thread.start()
+    readiness = launcher.Readiness([technique, voter], [technique])
+
+    def wait_until(condition, what: str) -> dict:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            readiness.spin(0.1)
+            waiting = readiness.waiting()
+            if condition(waiting):
+                return waiting
+        raise AssertionError(f"timed out waiting for {what}: {readiness.waiting()}")
+
     try:
-        assert launcher.unmatched_techniques([technique], 1.5, lambda: True) == [technique.full_name]
+        waiting = wait_until(lambda w: "unconfigured" in w.get(voter.full_name, ""), "the voter's state")
+        assert technique.full_name in waiting  # not a lifecycle node: never answers, still `starting`/configuring
+        fake_voter.trigger_configure()
+        fake_voter.trigger_activate()
+        wait_until(lambda w: voter.full_name not in w, "the voter to be active")
+        readiness.states[technique.full_name] = "active"  # as the technique answers once active
+        assert "reach no reader" in wait_until(lambda w: "reader" in w.get(technique.full_name, ""), "ballot readers")[
+            technique.full_name]
         readers["n"] = "1"
-        assert launcher.unmatched_techniques([technique], 30, lambda: True) == []
+        assert wait_until(lambda w: not w, "every node ready") == {}
     finally:
         running = False
-        thread.join()
+        thread.join(5)
+        readiness.close()
+        executor.shutdown()
+        fake_voter.destroy_node()
         fake.destroy_node()
         context.try_shutdown()
+
+
+@pytest.mark.ros
+def test_a_node_that_fails_to_start_ends_the_wait_at_once_with_its_reason(tmp_path, ros_env, monkeypatch):
+    """A technique whose map has no images fails its configure (one FATAL line, exit code 2): vpr-launch
+    stops the graph at once, naming the node and its reason, and plays nothing."""
+    empty = tmp_path / "no_images"
+    empty.mkdir()
+    config = tmp_path / "c.yaml"
+    config.write_text(f"bag: {BAG}\ntechniques: [{{technique: sad, reference: {empty}}}]\nstart_timeout: 300\n")
+    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
+        monkeypatch.setenv(key, ros_env[key])
+    run = subprocess.run([sys.executable, "-m", "vpr_voter.launcher", str(config)], env=ros_env, capture_output=True,
+                         text=True, timeout=280)
+    assert run.returncode == 1, run.stderr
+    lines = [line for line in run.stderr.splitlines() if line.startswith("vpr-launch: ") and "stopping" in line]
+    assert len(lines) == 1 and "/sad exited (exit code 2): [FATAL]" in lines[0] and str(empty) in lines[0], run.stderr
+    assert "playing" not in run.stderr
 
 
 # Front end 2: ensemble.launch.py, with stand-ins for launch / launch_ros of the same signatures

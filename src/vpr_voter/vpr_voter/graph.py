@@ -25,7 +25,7 @@ Config keys (paths relative to the working directory, else to the config's folde
       - {technique: hog}            name) and `remappings` ({from: to}) when wanted
       - {technique: precomputed, label: NetVLAD}
     voter: {rule: condorcet, timeout: 2.0}
-    start_timeout: 120              vpr-launch: seconds to wait for the voter before playing anyway
+    start_timeout: 600              vpr-launch: seconds at most for the nodes to be ready (else it stops)
     drain: 4.0                      vpr-launch: seconds left for the last decisions after the bag
     stop_timeout: 10                vpr-launch: seconds between SIGINT and SIGKILL
 
@@ -50,6 +50,7 @@ import yaml
 
 from vpr_msgs_py.bags import BagError, is_bag, read_messages, topics_of
 from vpr_msgs_py.dataset import BALLOT_TOPIC
+from vpr_msgs_py.parameters import STANDARD_PARAMETERS, Param, ParameterError, by_name, check
 
 PLAYERS = ("vpr-play", "ros2bag")
 CONFIG_KEYS = ("bag", "map", "ballots", "namespace", "player", "rate", "techniques", "voter", "start_timeout",
@@ -111,7 +112,7 @@ class Graph:
     bag: str
     reference_set: str
     ros2_bag_play: tuple[str, ...] = ()  # the command that plays the queries when player is ros2bag
-    start_timeout: float = 120.0
+    start_timeout: float = 600.0
     drain: float = 3.0
     stop_timeout: float = 10.0
 
@@ -195,6 +196,7 @@ def build(config: Mapping[str, Any], base: str | Path = ".") -> Graph:
         what = f"technique #{number} ({entry.get('technique', '?')}{label})"
         parameters = {k: resolve(v, base) for k, v in entry.items() if k not in GRAPH_KEYS}
         parameters.setdefault("technique", "hog")
+        check_parameters(what, parameters, technique_table(what, parameters["technique"]))
         parameters.setdefault("image_qos", "reliable")
         if parameters["technique"] == "precomputed":
             _replay_defaults(parameters, what, ballots, reference_set, map_bag)
@@ -222,6 +224,7 @@ def build(config: Mapping[str, Any], base: str | Path = ".") -> Graph:
     voter_parameters = {k: resolve(v, base) for k, v in voter_entry.items() if k not in GRAPH_KEYS}
     voter_parameters.setdefault("voters", list(ballots_by))
     voter_parameters.setdefault("reference", map_bag)
+    check_parameters("the voter", voter_parameters, voter_table())
     voter = NodeSpec(*VOTER, voter_name, namespace, voter_parameters, _remappings(voter_entry, "the voter"))
 
     play_node, command = None, ()
@@ -231,9 +234,51 @@ def build(config: Mapping[str, Any], base: str | Path = ".") -> Graph:
     else:
         command = ros2_bag_play_command(bag, query_topic, namespace)
     return Graph(tuple(techniques), voter, play_node, bag, reference_set, command,
-                 start_timeout=_number("start_timeout", config.get("start_timeout", 120.0)),
-                 drain=_number("drain", config.get("drain", 3.0)),
-                 stop_timeout=_number("stop_timeout", config.get("stop_timeout", 10.0)))
+                 start_timeout=_number("start_timeout", config.get("start_timeout", Graph.start_timeout)),
+                 drain=_number("drain", config.get("drain", Graph.drain)),
+                 stop_timeout=_number("stop_timeout", config.get("stop_timeout", Graph.stop_timeout)))
+
+
+def ballot_readers(name: str, values: Mapping[str, str]) -> tuple[str, int] | None:
+    """(node, readers its ballot writer has matched) of a technique node's /diagnostics status (named
+    "NODE: technique LABEL", value `ballot_subscribers`; see vpr_technique_nodes.technique_node), None
+    for any other status."""
+    node, _, technique = name.partition(": technique ")
+    readers = str(values.get("ballot_subscribers", ""))
+    return (node, int(readers)) if technique and readers.isdigit() else None
+
+
+def technique_table(what: str, technique: Any) -> tuple[Param, ...]:
+    """The parameters a technique node running `technique` declares (vpr_technique_nodes.technique_interface)."""
+    from vpr_technique_nodes.registry import TECHNIQUES
+    from vpr_technique_nodes.technique_interface import technique_parameters
+
+    if technique not in TECHNIQUES:
+        raise GraphError(f"{what}: unknown technique {technique!r}; valid techniques: {', '.join(TECHNIQUES)}")
+    return technique_parameters(str(technique))
+
+
+def voter_table() -> tuple[Param, ...]:
+    """The parameters the voter node declares (vpr_voter.voter_interface)."""
+    from vpr_voter.voter_interface import VOTER_PARAMETERS
+
+    return VOTER_PARAMETERS
+
+
+def check_parameters(what: str, parameters: Mapping[str, Any], table: tuple[Param, ...]) -> None:
+    """Refuse, as the node itself would at start, a parameter the node does not declare or a value its
+    table refuses (a rule or technique name included), so that a bad config starts no process."""
+    params = by_name(table)
+    for name, value in parameters.items():
+        if name in STANDARD_PARAMETERS:
+            continue
+        if name not in params:
+            raise GraphError(f"{what}: unknown parameter {name!r}; valid: {', '.join(params)}, or the graph keys "
+                             f"{', '.join(GRAPH_KEYS)}")
+        try:
+            check(params[name], value)
+        except ParameterError as error:
+            raise GraphError(f"{what}: {error}") from None
 
 
 def ballot_name(parameters: Mapping[str, Any]) -> str:

@@ -1,9 +1,12 @@
 """`vpr-launch CONFIG.yaml`: start the graph a config describes (vpr_voter.graph) as separate processes.
 
-With the default player (vpr-play) it starts the player once the voter takes ballots (its map read,
-its rules compiled) and every technique's ballot writer has matched a reader (its /diagnostics'
-`ballot_subscribers`), the player waits until every technique subscribes to the image topic and plays
-the bag, then vpr-launch waits `drain` seconds for the last decisions and stops every process with
+Every value of the config and of the options is checked against the nodes' parameter tables before
+any process starts (one line, exit code 2). With the default player (vpr-play) it starts the player
+once every node is ready (`Readiness`: its lifecycle state active, and a technique's ballot writer
+matched to a reader), saying what it waits for (a voter compiling its rules is `configuring`); a node
+that exits meanwhile ends the wait at once, with its last FATAL line, and stops the graph, as does a
+graph not ready after `start_timeout` seconds (a safety net). The player waits for its readers too and
+plays the bag; then vpr-launch waits `drain` seconds for the last decisions and stops every process with
 SIGINT (SIGKILL after `stop_timeout`). With `--player ros2bag` it starts the techniques (on the bag's
 compressed queries) and the voter, prints the `ros2 bag play` command that feeds them, and runs until
 Ctrl-C. Ctrl-C stops everything the same way; a node that fails stops the graph.
@@ -20,11 +23,12 @@ import shlex
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from vpr_voter.graph import PLAYERS, Graph, GraphError, NodeSpec, build, load_config, with_overrides
+from vpr_voter.graph import PLAYERS, Graph, GraphError, NodeSpec, ballot_readers, build, load_config, with_overrides
 
 
 def parameter_text(value: Any) -> str:
@@ -76,62 +80,129 @@ def stop(processes: list[subprocess.Popen], timeout: float) -> None:
             p.wait()
 
 
-def wait_for_subscription(node: NodeSpec, topic: str, timeout: float, alive: Callable[[], bool]) -> bool:
-    """Whether `node` subscribed to `topic` within `timeout` seconds (while `alive()`), asked of the ROS graph."""
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
+class Child:
+    """A node's process, its stderr passed through to vpr-launch's while the last FATAL or ERROR line is
+    kept: the reason given when it exits."""
 
-    context = rclpy.Context()
-    rclpy.init(args=[], context=context, signal_handler_options=SignalHandlerOptions.NO)  # keep vpr-launch's Ctrl-C
-    probe = rclpy.create_node("vpr_launch", context=context, start_parameter_services=False)
-    wanted = (node.name, node.namespace or "/")
-    try:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline and alive():
-            # the graph as discovery knows it: no spinning needed
-            if any((i.node_name, i.node_namespace) == wanted for i in probe.get_subscriptions_info_by_topic(topic)):
-                return True
-            time.sleep(0.1)
-        return False
-    finally:
-        probe.destroy_node()
-        context.try_shutdown()
+    def __init__(self, node: NodeSpec) -> None:
+        self.node = node
+        self.process = subprocess.Popen(command(node), start_new_session=True, stderr=subprocess.PIPE, text=True,
+                                        errors="replace")
+        self.reason = ""
+        self.thread = threading.Thread(target=self._forward, daemon=True)
+        self.thread.start()
+
+    def _forward(self) -> None:
+        for line in self.process.stderr:
+            sys.stderr.write(line)
+            sys.stderr.flush()
+            if line.startswith(("[FATAL]", "[ERROR]")) or "Traceback" in line:
+                self.reason = line.strip()
+
+    def exited(self) -> str:
+        """'' while running, else "NODE exited (exit code N): its last FATAL line"."""
+        code = self.process.poll()
+        if code is None:
+            return ""
+        self.thread.join(2.0)  # its last lines
+        return f"{self.node.full_name} exited (exit code {code})" + (f": {self.reason}" if self.reason else "")
 
 
-def unmatched_techniques(techniques: Sequence[NodeSpec], timeout: float, alive: Callable[[], bool]) -> list[str]:
-    """The techniques whose ballot writer has matched no reader (the voter) within `timeout` seconds
-    (while `alive()`), as each reports it on /diagnostics (`ballot_subscribers`); [] once all have. A
-    writer sends nothing to a reader it has not matched yet, and a reader seen in the graph may not be
-    matched: frames played before would reach the voter without those techniques' ballots."""
-    import rclpy
-    from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
+CONFIGURING = "configuring (reading its map; a voter also compiles its rules, minutes on a cold cache)"
 
-    waiting = {t.full_name for t in techniques}
 
-    def on_diagnostics(msg) -> None:
+class Readiness:
+    """Which nodes are not ready yet, asked of the nodes themselves: a node is ready when its lifecycle
+    state (`NODE/get_state`) is active and, for a technique, its ballot writer has matched a reader (its
+    /diagnostics `ballot_subscribers`): a writer sends nothing to a reader it has not matched yet, so
+    frames played before would reach the voter without that technique's ballots. A node with autostart
+    answers get_state only once configured and active; until then it is `configuring`."""
+
+    def __init__(self, nodes: Sequence[NodeSpec], techniques: Sequence[NodeSpec]) -> None:
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from lifecycle_msgs.srv import GetState
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+
+        self.context = rclpy.Context()
+        rclpy.init(args=[], context=self.context, signal_handler_options=SignalHandlerOptions.NO)  # keep Ctrl-C
+        self.probe = rclpy.create_node("vpr_launch", context=self.context, start_parameter_services=False)
+        self.clients = {n.full_name: self.probe.create_client(GetState, f"{n.full_name}/get_state") for n in nodes}
+        self.request = GetState.Request()
+        self.futures: dict[str, Any] = {}
+        self.states: dict[str, str] = {}  # node -> its last answered lifecycle state
+        self.techniques = {t.full_name for t in techniques}
+        self.ballot_readers: dict[str, int] = {}
+        self.probe.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.probe)
+
+    def _on_diagnostics(self, msg: Any) -> None:
         for status in msg.status:
-            node, _, technique = status.name.partition(": technique ")
-            values = {v.key: v.value for v in status.values}
-            if technique and values.get("ballot_subscribers", "0").isdigit() and int(values["ballot_subscribers"]) >= 1:
-                waiting.discard(node)
+            readers = ballot_readers(status.name, {v.key: v.value for v in status.values})
+            if readers is not None:
+                self.ballot_readers[readers[0]] = readers[1]
 
-    context = rclpy.Context()
-    rclpy.init(args=[], context=context, signal_handler_options=SignalHandlerOptions.NO)  # keep vpr-launch's Ctrl-C
-    probe = rclpy.create_node("vpr_launch_diagnostics", context=context, start_parameter_services=False)
-    probe.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(probe)
+    def spin(self, seconds: float) -> None:
+        self.executor.spin_once(timeout_sec=seconds)
+
+    def waiting(self) -> dict[str, str]:
+        """node -> what it is doing, for every node not ready yet ({} once all are)."""
+        out = {}
+        for name, client in self.clients.items():
+            future = self.futures.get(name)
+            if future is not None and future.done():
+                result = future.result()
+                self.states[name] = result.current_state.label if result is not None else ""
+                del self.futures[name]
+            state = self.states.get(name, "")
+            if state != "active" and name not in self.futures and client.service_is_ready():
+                self.futures[name] = client.call_async(self.request)  # answered once the node spins
+            if state == "active":
+                if name in self.techniques and self.ballot_readers.get(name, 0) < 1:
+                    out[name] = "active; its ballots reach no reader yet (the voter)"
+            elif state:
+                out[name] = f"{state} (a lifecycle manager must configure and activate it)"
+            else:
+                out[name] = CONFIGURING if client.service_is_ready() else "starting"
+        return out
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.probe.destroy_node()
+        self.context.try_shutdown()
+
+
+def wait_until_ready(graph: Graph, children: Sequence[Child], interrupted: Callable[[], bool],
+                     say: Callable[[str], None], remind_s: float = 30.0) -> str:
+    """Wait until every node of the graph is ready (`Readiness`), saying what it waits for whenever that
+    changes (and every `remind_s` seconds). '' when ready; else why not: a node that exited (with its
+    reason, at once), Ctrl-C, or the nodes still not ready after `graph.start_timeout` seconds."""
+    readiness = Readiness([*graph.techniques, graph.voter], graph.techniques)
+    started = time.monotonic()
+    said, said_at = None, started
     try:
-        deadline = time.monotonic() + timeout
-        while waiting and time.monotonic() < deadline and alive():
-            executor.spin_once(timeout_sec=0.1)
-        return sorted(waiting)
+        while True:
+            stopped = [reason for c in children if (reason := c.exited())]
+            if stopped:
+                return "; ".join(stopped)
+            if interrupted():
+                return "interrupted"
+            waiting = readiness.waiting()
+            if not waiting:
+                return ""
+            now = time.monotonic()
+            if now - started >= graph.start_timeout:
+                return (f"not ready after {graph.start_timeout:g} s (start_timeout): "
+                        + "; ".join(f"{n} {what}" for n, what in waiting.items()))
+            if waiting != said or now - said_at >= remind_s:
+                say(f"waiting for {'; '.join(f'{n} {what}' for n, what in waiting.items())} "
+                    f"({now - started:.0f} s)")
+                said, said_at = waiting, now
+            readiness.spin(0.1)
     finally:
-        executor.shutdown()
-        probe.destroy_node()
-        context.try_shutdown()
+        readiness.close()
 
 
 def graph_from_args(argv: list[str] | None) -> Graph:
@@ -156,41 +227,38 @@ def main(argv: list[str] | None = None) -> int:
     except GraphError as error:
         print(f"vpr-launch: {error}", file=sys.stderr)
         return 2
-    nodes = [*graph.techniques, graph.voter]
-    children: list[subprocess.Popen] = []
+    children: list[Child] = []
     interrupted = False
 
     def on_signal(signum, frame):  # noqa: ARG001
         nonlocal interrupted
         interrupted = True
 
+    def say(text: str) -> None:
+        print(f"vpr-launch: {text}", file=sys.stderr, flush=True)
+
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     player = None
     try:
-        for node in nodes:
-            children.append(subprocess.Popen(command(node), start_new_session=True))
-            print(f"vpr-launch: started {node.full_name} (pid {children[-1].pid})", flush=True)
+        for node in [*graph.techniques, graph.voter]:
+            children.append(Child(node))
+            print(f"vpr-launch: started {node.full_name} (pid {children[-1].process.pid})", flush=True)
         if graph.player is not None:
-            alive = lambda: not interrupted and all(c.poll() is None for c in children)  # noqa: E731
-            if not wait_for_subscription(graph.voter, graph.ballot_topic, graph.start_timeout, alive) and alive():
-                print(f"vpr-launch: {graph.voter.full_name} has not subscribed to {graph.ballot_topic} after "
-                      f"{graph.start_timeout:g} s; playing anyway", file=sys.stderr, flush=True)
-            elif alive():
-                unmatched = unmatched_techniques(graph.techniques, graph.start_timeout, alive)
-                if unmatched and alive():
-                    print(f"vpr-launch: the ballots of {', '.join(unmatched)} reach no reader after "
-                          f"{graph.start_timeout:g} s; playing anyway", file=sys.stderr, flush=True)
-            if alive():
-                player = subprocess.Popen(command(graph.player), start_new_session=True)
-                children.append(player)
+            problem = wait_until_ready(graph, children, lambda: interrupted, say)
+            if problem == "interrupted":
+                return 0
+            if problem:
+                say(f"{problem}; stopping the graph")
+                return 1
+            say("every node is ready; playing")
+            player = subprocess.Popen(command(graph.player), start_new_session=True)
         else:
             print(f"vpr-launch: play the queries with: {shlex.join(graph.ros2_bag_play)}", flush=True)
         while not interrupted and (player is None or player.poll() is None):
-            stopped = [f"{node.full_name} (exit code {c.returncode})"
-                       for node, c in zip(nodes, children) if c.poll() is not None]
+            stopped = [reason for c in children if (reason := c.exited())]
             if stopped:
-                print(f"vpr-launch: {', '.join(stopped)} stopped; stopping the graph", file=sys.stderr)
+                say(f"{'; '.join(stopped)}; stopping the graph")
                 return 1
             time.sleep(0.1)
         if not interrupted:
@@ -198,7 +266,7 @@ def main(argv: list[str] | None = None) -> int:
             while time.monotonic() < deadline and not interrupted:
                 time.sleep(0.1)
     finally:
-        stop(children, graph.stop_timeout)
+        stop([c.process for c in children] + ([player] if player is not None else []), graph.stop_timeout)
         print("vpr-launch: stopped every process", flush=True)
     return 0 if interrupted or (player is not None and player.returncode == 0) else 1
 
