@@ -5,13 +5,12 @@ Each test has its own ROS_DOMAIN_ID with discovery on localhost only (the `in_do
 from __future__ import annotations
 
 import signal
-import time
 from collections import defaultdict
 
 import numpy as np
 import pytest
 
-from helpers.graph import BAG, BALLOTS_BAG, Graph, Recorder, wait_until_matched
+from helpers.graph import BAG, BALLOTS_BAG, Graph, Recorder, reported, wait_until_matched
 from vpr_msgs_py.dataset import query_stamp_ns
 from vpr_msgs_py.stamps import stamp_to_ns
 from vpr_voter.rules import PAPER_RULES
@@ -68,7 +67,7 @@ def test_every_frame_gets_one_match_and_live_equals_offline_for_every_paper_rule
                            for rule in PAPER_RULES if (graph.logs / f"{rule}.jsonl").exists()})
             short = min(topics, key=lambda t: len(recorder.get(t)))
             raise AssertionError(f"{error}: {counts}\n{what_is_missing(graph, recorder, frames, short)}") from None
-        time.sleep(1.0)
+        recorder.wait_for(lambda: len(recorder.get("/vpr/ballots")) >= frames * len(TECHNIQUES), 30, "every ballot")
         ballots = by_stamp(recorder.get("/vpr/ballots"))
         stamps = sorted(ballots)
         assert stamps == [query_stamp_ns(i) for i in range(frames)]
@@ -138,8 +137,7 @@ def test_a_killed_technique_is_named_missing_then_counted_back_in_and_the_rule_s
         recorder.wait_for(lambda: len(matches()) >= 10, 60, "the first decisions")
         graph.procs["sad"].send_signal(signal.SIGKILL)
         graph.procs["sad"].wait()
-        recorder.wait_for(lambda: any(m.missing == ["sad"] for m in matches()), 30, "a decision without sad")
-        time.sleep(2.0)
+        recorder.wait_for(lambda: sum(m.missing == ["sad"] for m in matches()) >= 3, 30, "decisions without sad")
         graph.technique("sad", technique="sad", reference=str(BAG), top_k=10, image_qos="reliable")  # restarted
         recorder.wait_for(lambda: sum(m.missing == [] for m in matches()[-3:]) == 3 and
                           any(m.missing == ["sad"] for m in matches()), 60, "sad counted back in")
@@ -152,7 +150,8 @@ def test_a_killed_technique_is_named_missing_then_counted_back_in_and_the_rule_s
             recorder.wait_for(lambda: len(matches()) >= frames, 120, "a match for every frame")
         except AssertionError as error:
             raise AssertionError(f"{error}\n{what_is_missing(graph, recorder, frames)}") from None
-        time.sleep(1.5)
+        recorder.wait_for(lambda: reported(recorder, "/voter: decisions", "decided") >= frames, 30,
+                          "the voter's count of its decisions")  # all it published: no later duplicate can come
         decided = by_stamp(matches())
         assert sorted(decided) == [query_stamp_ns(i) for i in range(frames)]
         assert all(len(m) == 1 for m in decided.values())
