@@ -22,16 +22,27 @@ def graph(in_domain, tmp_path):
 
 
 class Manager:
-    """The lifecycle services of nodes, called from the test process (as nav2's lifecycle manager does)."""
+    """The lifecycle services of nodes, called from the test process (as nav2's lifecycle manager does).
 
-    def __init__(self, recorder: Recorder) -> None:
-        self.recorder = recorder
+    A call waits as long as the node's process lives (a voter's first configure compiles its rules, a
+    minute or more on a loaded machine with an empty cache), and fails at once, with the node's log, when
+    it has exited; LIMIT_S only bounds a node that hangs."""
+
+    LIMIT_S = 600
+
+    def __init__(self, recorder: Recorder, graph: Graph) -> None:
+        self.recorder, self.graph = recorder, graph
 
     def call(self, service_type, name: str, request):
+        node = name.strip("/").split("/")[0]
+        proc = self.graph.procs.get(node)
+        gone = lambda: proc is not None and proc.poll() is not None  # noqa: E731
         client = self.recorder.node.create_client(service_type, name)
-        assert client.wait_for_service(timeout_sec=30), name
+        self.recorder.wait_for(lambda: client.service_is_ready() or gone(), self.LIMIT_S, f"the service {name}")
+        assert not gone(), f"{node} exited ({proc.returncode}) before {name} answered:\n{self.graph.log(node)}"
         future = client.call_async(request)
-        self.recorder.wait_for(future.done, 60, name)
+        self.recorder.wait_for(lambda: future.done() or gone(), self.LIMIT_S, name)
+        assert future.done(), f"{node} exited ({proc.returncode}) before {name} answered:\n{self.graph.log(node)}"
         return future.result()
 
     def state(self, node: str) -> str:
@@ -72,7 +83,7 @@ def test_a_lifecycle_manager_swaps_a_techniques_map_without_restarting_it(graph,
     first, second = folder(tmp_path / "first", 1), folder(tmp_path / "second", 2, count=6)
     proc = graph.technique("sad", technique="sad", reference=str(first), autostart=False, image_qos="reliable")
     recorder = Recorder({"/vpr/ballots": Ballot})
-    manager = Manager(recorder)
+    manager = Manager(recorder, graph)
     try:
         publisher = recorder.node.create_publisher(Image, "/vpr/query/image",
                                                    QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
@@ -113,7 +124,7 @@ def test_the_voter_waits_for_its_manager_and_fails_configure_on_a_bad_map(graph,
 
     graph.voter("voter", autostart=False, reference=str(tmp_path / "missing_map"))
     recorder = Recorder({"/vpr/place_match": PlaceMatch})
-    manager = Manager(recorder)
+    manager = Manager(recorder, graph)
     try:
         assert manager.state("/voter") == "unconfigured"
         assert not manager.transition("/voter", "configure")  # the map bag does not exist
@@ -141,7 +152,7 @@ def test_a_transition_invalid_in_the_current_state_is_refused_by_id_as_by_label(
     graph.technique("sad", technique="sad", reference=str(folder(tmp_path / "map", 3)))
     graph.technique("idle", technique="sad", reference=str(folder(tmp_path / "map2", 4)), autostart=False)
     recorder = Recorder({})
-    manager = Manager(recorder)
+    manager = Manager(recorder, graph)
     try:
         for node in ("/voter", "/sad"):
             recorder.wait_for(lambda: manager.state(node) == "active", 60, f"{node} active")
@@ -167,7 +178,7 @@ def test_run_time_parameters_take_integers_for_floats_and_file_paths_are_read_on
     graph.voter("voter")
     graph.technique("sad", technique="sad", reference=str(folder(tmp_path / "map", 3)))
     recorder = Recorder({})
-    manager = Manager(recorder)
+    manager = Manager(recorder, graph)
 
     def set_(node: str, name: str, **value):
         kind = ParameterType.PARAMETER_INTEGER if "integer_value" in value else ParameterType.PARAMETER_STRING
@@ -195,7 +206,7 @@ def test_an_empty_list_at_start_is_an_empty_list(graph):
     graph.voter("voter", voters=[])
     recorder = Recorder({})
     try:
-        manager = Manager(recorder)
+        manager = Manager(recorder, graph)
         recorder.wait_for(lambda: graph.procs["voter"].poll() is not None or manager.state("/voter") == "active", 60,
                           "the voter active")
         assert graph.procs["voter"].poll() is None and "Traceback" not in graph.log("voter"), graph.log("voter")
