@@ -215,6 +215,7 @@ def test_vpr_launch_refuses_a_bad_config_in_one_line_with_exit_code_2(tmp_path, 
     ("techniques: [{technique: sad, top_k: 0}]", {}, "got 0", "in [1, 100000]"),
     ("techniques: [{technique: hog}]\nvoter: {timeout: fast}", {}, "'fast'", "a number"),
     ("techniques: [{technique: hog}]\nvoter: {image_qos: reliable}", {}, "'image_qos'", "min_voters"),
+    ("techniques: [{technique: hog}]\nvoter: {top_k: 10}", {}, "top_k is now ranking_size", "ballot_depth"),
 ])
 def test_every_value_is_checked_against_the_nodes_parameter_tables_before_anything_starts(
         tmp_path, monkeypatch, capsys, config, overrides, bad, valid):

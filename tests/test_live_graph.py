@@ -53,7 +53,7 @@ def test_every_frame_gets_one_match_and_live_equals_offline_for_every_paper_rule
     recorder = Recorder({"/vpr/ballots": Ballot, "/diagnostics": DiagnosticArray, **topics})
     try:
         for rule in PAPER_RULES:
-            graph.voter(f"voter_{rule}", rule=rule, voters=TECHNIQUES, timeout=5.0, top_k=0, match_topic=f"/vpr/match/{rule}",
+            graph.voter(f"voter_{rule}", rule=rule, voters=TECHNIQUES, timeout=5.0, ranking_size=0, match_topic=f"/vpr/match/{rule}",
                         record=str(graph.logs / f"{rule}.jsonl"))
         start_techniques(graph)
         wait_until_matched(recorder, {**{status: ("ballot_subscribers", 1 + len(PAPER_RULES)) for status in TECHNIQUE_STATUSES},

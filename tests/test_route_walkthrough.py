@@ -48,7 +48,7 @@ def test_a_robot_bag_becomes_a_map_and_a_later_run_gets_poses_near_its_true_posi
     recorder = Recorder({"/vpr/pose": PoseWithCovarianceStamped, "/vpr/place_match": PlaceMatch,
                          "/diagnostics": DiagnosticArray})
     try:
-        graph.voter("voter", reference=str(map_bag), voters=["hog", "sad"], timeout=5.0, top_k=10, **POSE_PARAMETERS)
+        graph.voter("voter", reference=str(map_bag), voters=["hog", "sad"], timeout=5.0, ranking_size=10, **POSE_PARAMETERS)
         for name in ("hog", "sad"):
             graph.technique(name, technique=name, reference=str(map_bag), top_k=10, image_qos="reliable")
         try:

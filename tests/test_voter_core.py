@@ -28,8 +28,8 @@ def test_parameter_values_make_the_configuration():
     assert settings.weights == {"hog": 2.0, "sad": 0.5} and settings.rule == "condorcet"
 
 
-def test_a_decided_frame_is_the_vote_of_its_ballots_cut_to_top_k():
-    core = VoterCore(SyncConfig(voters=("hog", "sad")), VotingSettings(rule="borda", top_k=2))
+def test_a_decided_frame_is_the_vote_of_its_ballots_cut_to_ranking_size():
+    core = VoterCore(SyncConfig(voters=("hog", "sad")), VotingSettings(rule="borda", ranking_size=2))
     core.add(ballot(5, "hog", [3, 1, 2]), 0.0)
     [outcome] = core.add(ballot(5, "sad", [1, 3, 4]), 0.1)
     expected = vote("borda", [([3, 1, 2], np.linspace(1, 0.5, 3)), ([1, 3, 4], np.linspace(1, 0.5, 3))])
@@ -101,7 +101,7 @@ def test_the_sequence_stage_live_equals_the_batch_stage_offline_and_resets_on_a_
     settings = SequenceSettings("path", sequence_length=5)
     core = VoterCore(SyncConfig(voters=tuple(table.techniques), reference_set=table.reference_set,
                                 reference_count=table.reference_count),
-                     VotingSettings(rule="condorcet", top_k=0, sequence=settings))
+                     VotingSettings(rule="condorcet", ranking_size=0, sequence=settings))
     outcomes = []
     for f, stamp in enumerate(table.stamps):
         for n, technique in enumerate(table.techniques):

@@ -12,7 +12,7 @@ pytestmark = pytest.mark.ros  # the rclpy message types (built by `make`), not a
 def outcome(poses=None, sequence=None):
     from vpr_voter.sequence import SequenceSettings
 
-    settings = VotingSettings(rule="borda", top_k=2, sequence=sequence or SequenceSettings())
+    settings = VotingSettings(rule="borda", ranking_size=2, sequence=sequence or SequenceSettings())
     core = VoterCore(SyncConfig(voters=("hog", "sad", "cohog"), reference_count=100), settings, poses)
     ballots = [BallotData(1_600_000_000 * 10**9 + 5, name, "corridor/ref", np.array(ids), np.linspace(1, 0.5, len(ids)),
                           frame_id="camera") for name, ids in (("hog", [7, 8, 9]), ("sad", [7, 9]))]
@@ -28,7 +28,7 @@ def test_a_place_match_carries_the_decision_the_cut_ranking_and_who_voted():
     msg = place_match(outcome(), latency_s=0.004)
     assert (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id) == (1_600_000_000, 5, "camera")
     assert msg.reference_id == 7 and msg.rule == "borda" and msg.refused_rule == ""
-    assert list(msg.ranking) == [7, 8] and len(msg.ranking_scores) == 2  # top_k = 2; 8 ties 9, wins on "total"
+    assert list(msg.ranking) == [7, 8] and len(msg.ranking_scores) == 2  # ranking_size = 2; 8 ties 9, wins on "total"
     assert list(msg.voters) == ["hog", "sad"] and list(msg.abstained) == ["cohog"] and list(msg.missing) == []
     assert msg.confidence == pytest.approx(msg.rule_confidence) and msg.sequence == ""
     assert msg.decision_latency == pytest.approx(0.004)

@@ -123,7 +123,7 @@ def test_only_expected_voters_of_the_reference_set_count_and_bad_ballots_are_rej
     """Before: made-up technique names flipped a decision; a rogue ballot of another reference set won the
     frame; ids beyond the map passed when reference_count said 0; an empty ballot blocked the real one; a
     10,000-id ballot froze the voter for 21 s while decision_latency said 1 ms."""
-    graph.voter("voter", voters=TECHNIQUES, timeout=1.0, rule="plurality", top_k=0)
+    graph.voter("voter", voters=TECHNIQUES, timeout=1.0, rule="plurality", ranking_size=0)
     feeder.wait_for_voter()
     stamp = START
     for name in ("made", "up", "names", "four"):  # four unexpected voters all for id 7
@@ -187,8 +187,8 @@ def test_parameters_apply_from_the_next_frame_or_are_refused_with_the_reason(gra
 
     refused = set_("ballot_topic", "other/ballots")
     assert not refused.successful and "read at configure" in refused.reason
-    refused = set_("top_k", -3)
-    assert not refused.successful and "top_k out of range. Min: 0, Max: 100000" in refused.reason
+    refused = set_("ranking_size", -3)
+    assert not refused.successful and "ranking_size out of range. Min: 0, Max: 100000" in refused.reason
     refused = set_("timeout", "soon")
     assert not refused.successful
     assert set_("timeout", 0.2).successful and set_("voters", ["hog", "sad"]).successful
@@ -202,15 +202,17 @@ def test_parameters_apply_from_the_next_frame_or_are_refused_with_the_reason(gra
 
 
 def test_a_bad_start_parameter_ends_with_one_fatal_line_and_exit_code_2(graph):
-    """Before: -p rule:=nope ended in a Python traceback; top_k:=-3 at start was taken; toop_k passed."""
-    for name, params in (("nope", {"rule": "nope"}), ("negative", {"top_k": -3}), ("misspelt", {"toop_k": 3}),
-                         ("weights", {"weights": "hog=-1"})):
+    """Before: -p rule:=nope ended in a Python traceback; top_k:=-3 at start was taken; toop_k passed; the
+    voter's top_k (the length of PlaceMatch's ranking) was taken for the K it votes at."""
+    for name, params in (("nope", {"rule": "nope"}), ("negative", {"ranking_size": -3}), ("misspelt", {"toop_k": 3}),
+                         ("weights", {"weights": "hog=-1"}), ("renamed", {"top_k": 10})):
         proc = graph.voter(name, **params)
         assert proc.wait(60) == 2, graph.log(name)
         log = graph.log(name)
         assert "Traceback" not in log and sum("FATAL" in line for line in log.splitlines()) == 1, log
     assert "unknown voting rule 'nope'" in graph.log("nope")
-    assert "top_k must be an integer in [0, 100000], got -3" in graph.log("negative")
+    assert "ranking_size must be an integer in [0, 100000], got -3" in graph.log("negative")
+    assert "the voter's top_k is now ranking_size" in graph.log("renamed") and "ballot_depth" in graph.log("renamed")
     assert "unknown parameter(s) toop_k" in graph.log("misspelt") and "valid: rule," in graph.log("misspelt")
 
 

@@ -17,7 +17,7 @@ Timers run on the steady clock (`self.steady`), so they tick with use_sim_time a
 from __future__ import annotations
 
 import time
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
@@ -31,13 +31,14 @@ WARN_EVERY_S = 10.0
 
 
 class ManagedNode(LifecycleNode):
-    def __init__(self, name: str, table: Callable[[dict[str, Any]], Sequence[Param]], **kwargs: Any) -> None:
+    def __init__(self, name: str, table: Callable[[dict[str, Any]], Sequence[Param]],
+                 renamed: Mapping[str, str] | None = None, **kwargs: Any) -> None:
         """`table(overrides)` gives the node's parameter table from the -p overrides (a technique node's
-        table depends on its `technique`)."""
+        table depends on its `technique`); `renamed` maps names the node no longer has to what to use."""
         super().__init__(name, **kwargs)
         overrides = {k: p.value for k, p in getattr(self, "_parameter_overrides", {}).items()}
         self.table = by_name(table(overrides))
-        self.values = declare_table(self, tuple(self.table.values()))
+        self.values = declare_table(self, tuple(self.table.values()), renamed)
         self.check_values(self.values)
         self.autostart = bool(self.values.get("autostart", False))
         self.start_failure = ""

@@ -13,7 +13,7 @@ The rclpy glue (`declare_table`, `unknown_overrides`, `descriptor`) imports rclp
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable, Iterable, Sequence
+from typing import Any, Callable, Iterable, Mapping, Sequence
 
 WHEN = ("run", "configure", "start")
 STANDARD_PARAMETERS = ("use_sim_time", "start_type_description_service")
@@ -160,6 +160,14 @@ def descriptor(param: Param) -> Any:
     return d
 
 
+def renamed_refusal(names: Iterable[str], renamed: Mapping[str, str]) -> str | None:
+    """Why a parameter given under a name the node no longer has is refused (what to use), or None."""
+    for name in names:
+        if name in renamed:
+            return f"parameter {name}: {renamed[name]}"
+    return None
+
+
 def unknown_overrides(node: Any, table: Sequence[Param]) -> list[str]:
     """Names given with -p or a params file for this node that it does not have."""
     known = set(by_name(table)) | set(STANDARD_PARAMETERS) | set(getattr(node, "_parameters", {}))
@@ -167,11 +175,15 @@ def unknown_overrides(node: Any, table: Sequence[Param]) -> list[str]:
     return sorted(n for n in given if n not in known and not n.startswith("qos_overrides."))
 
 
-def declare_table(node: Any, table: Sequence[Param]) -> dict[str, Any]:
+def declare_table(node: Any, table: Sequence[Param], renamed: Mapping[str, str] | None = None) -> dict[str, Any]:
     """Declare every parameter of `table` on an rclpy node; returns {name: value}. Raises
-    ParameterError for an unknown -p name (listing the valid ones) or a value the table refuses."""
+    ParameterError for an old name in `renamed` (saying what to use), an unknown -p name (listing the
+    valid ones) or a value the table refuses."""
     from rclpy.parameter import Parameter
 
+    refusal_text = renamed_refusal(getattr(node, "_parameter_overrides", {}), renamed or {})
+    if refusal_text:
+        raise ParameterError(refusal_text)
     unknown = unknown_overrides(node, table)
     if unknown:
         raise ParameterError(f"unknown parameter(s) {', '.join(unknown)} for node {node.get_name()}; "

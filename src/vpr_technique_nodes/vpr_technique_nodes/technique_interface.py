@@ -17,7 +17,7 @@ RELIABLE_IMAGE_DEPTH = 300
 
 COMMON_PARAMETERS: tuple[Param, ...] = (
     Param("technique", "hog", "the VPR technique", choices=tuple(registry.TECHNIQUES), when="start"),
-    Param("top_k", 20, "ids per ballot", minimum=1, maximum=100_000),
+    Param("top_k", 20, "ids per ballot: the K the voter votes at (unless its ballot_depth is smaller)", minimum=1, maximum=100_000),
     Param("max_delay", 0.25, "seconds a frame may wait for the technique while a newer one waits behind it; "
           "older ones are skipped with an abstention (the technique is behind the camera)", minimum=0.0,
           maximum=3600.0),

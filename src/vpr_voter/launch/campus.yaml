@@ -11,6 +11,6 @@ rate: 10
 techniques:
   - {technique: hog}
   - {technique: sad}
-voter: {rule: borda, timeout: 2.0, top_k: 10, map_frame: map, min_confidence: 0.0, pose_candidates: 5,
+voter: {rule: borda, timeout: 2.0, ranking_size: 10, map_frame: map, min_confidence: 0.0, pose_candidates: 5,
         position_sigma_floor: 0.5, yaw_sigma_floor: 0.05}
 drain: 3.0

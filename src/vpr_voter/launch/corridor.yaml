@@ -19,5 +19,5 @@ techniques:              # image_qos is reliable (both players are): no frame is
   - {technique: precomputed, label: RegionVLAD}
   - {technique: precomputed, label: CoHOG}
   - {technique: precomputed, label: CALC}
-voter: {rule: condorcet, timeout: 2.0, top_k: 10}
+voter: {rule: condorcet, timeout: 2.0, ranking_size: 10}   # votes at K = 20, the ballots' length (as vpr-evaluate --top-k 20); ballot_depth: K votes at K
 drain: 4.0

@@ -50,7 +50,7 @@ import yaml
 
 from vpr_msgs_py.bags import BagError, is_bag, read_messages, topics_of
 from vpr_msgs_py.dataset import BALLOT_TOPIC
-from vpr_msgs_py.parameters import STANDARD_PARAMETERS, Param, ParameterError, by_name, check
+from vpr_msgs_py.parameters import STANDARD_PARAMETERS, Param, ParameterError, by_name, check, renamed_refusal
 
 PLAYERS = ("vpr-play", "ros2bag")
 CONFIG_KEYS = ("bag", "map", "ballots", "namespace", "player", "rate", "techniques", "voter", "start_timeout",
@@ -224,7 +224,7 @@ def build(config: Mapping[str, Any], base: str | Path = ".") -> Graph:
     voter_parameters = {k: resolve(v, base) for k, v in voter_entry.items() if k not in GRAPH_KEYS}
     voter_parameters.setdefault("voters", list(ballots_by))
     voter_parameters.setdefault("reference", map_bag)
-    check_parameters("the voter", voter_parameters, voter_table())
+    check_parameters("the voter", voter_parameters, voter_table(), voter_renamed())
     voter = NodeSpec(*VOTER, voter_name, namespace, voter_parameters, _remappings(voter_entry, "the voter"))
 
     play_node, command = None, ()
@@ -265,13 +265,24 @@ def voter_table() -> tuple[Param, ...]:
     return VOTER_PARAMETERS
 
 
-def check_parameters(what: str, parameters: Mapping[str, Any], table: tuple[Param, ...]) -> None:
+def voter_renamed() -> Mapping[str, str]:
+    """Names the voter no longer has, with what to use (vpr_voter.voter_interface)."""
+    from vpr_voter.voter_interface import RENAMED_PARAMETERS
+
+    return RENAMED_PARAMETERS
+
+
+def check_parameters(what: str, parameters: Mapping[str, Any], table: tuple[Param, ...],
+                     renamed: Mapping[str, str] | None = None) -> None:
     """Refuse, as the node itself would at start, a parameter the node does not declare or a value its
     table refuses (a rule or technique name included), so that a bad config starts no process."""
     params = by_name(table)
     for name, value in parameters.items():
         if name in STANDARD_PARAMETERS:
             continue
+        refusal = renamed_refusal([name], renamed or {})
+        if refusal:
+            raise GraphError(f"{what}: {refusal}")
         if name not in params:
             raise GraphError(f"{what}: unknown parameter {name!r}; valid: {', '.join(params)}, or the graph keys "
                              f"{', '.join(GRAPH_KEYS)}")

@@ -40,7 +40,7 @@ Pose = tuple[float, float, float, float, float, float, float]  # x, y, z, qx, qy
 class VotingSettings:
     rule: str = "condorcet"
     fallback_rule: str = "schulze"
-    top_k: int = 10  # ids of the fused ranking kept (0 = all)
+    ranking_size: int = 10  # ids of the fused ranking kept (0 = all)
     ballot_depth: int = 0  # ids of each ballot the rule reads, its first ones (0 = all)
     weights: Mapping[str, float] = field(default_factory=dict)
     tie_break: str = "total,id"
@@ -59,11 +59,11 @@ class Outcome:
 
     decision: Decision
     result: VoteResult
-    ranking: np.ndarray  # the rule's fused ranking cut to top_k
+    ranking: np.ndarray  # the rule's fused ranking cut to ranking_size
     ranking_scores: np.ndarray
     pose: Any | None  # vpr_voter.pose_estimate.PoseEstimate
     sequence: SequenceResult | None = None
-    sequence_ranking: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # cut to top_k
+    sequence_ranking: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # cut to ranking_size
     sequence_scores: np.ndarray = field(default_factory=lambda: np.zeros(0))
     winner: int = NO_DECISION
     confidence: float = 0.0
@@ -89,7 +89,7 @@ def voting_settings(values: Mapping[str, Any]) -> VotingSettings:
     calibration = (load_calibration(values["calibration"], rule=values["rule"], sequence=sequence.sequence,
                                     k=depth or None)
                    if values["calibration"] else None)
-    return VotingSettings(rule=values["rule"], fallback_rule=values["fallback_rule"], top_k=int(values["top_k"]),
+    return VotingSettings(rule=values["rule"], fallback_rule=values["fallback_rule"], ranking_size=int(values["ranking_size"]),
                           ballot_depth=depth,
                           weights=parse_weights(values["weights"]), tie_break=values["tie_break"],
                           min_confidence=float(values["min_confidence"]),
@@ -268,7 +268,7 @@ class VoterCore:
             learned_k = int(s.calibration.configuration.get("k", 0))
             if learned_k and not s.ballot_depth and any(len(ids) > learned_k for ids, _ in ballots):
                 self.counts["beyond_calibration"] += 1
-        keep = (lambda a: a) if s.top_k == 0 else (lambda a: a[:s.top_k])
+        keep = (lambda a: a) if s.ranking_size == 0 else (lambda a: a[:s.ranking_size])
         ranking, scores = (sequence.ranking, sequence.scores) if sequence is not None else (result.ranking, result.scores)
         pose = None
         if self.poses is not None and winner >= 0:

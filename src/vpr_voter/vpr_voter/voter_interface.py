@@ -28,11 +28,18 @@ def _tie_break(text: str) -> None:
     parse_tie_break(text)
 
 
+# Names the voter no longer has, refused with what to use instead.
+RENAMED_PARAMETERS = {
+    "top_k": "the voter's top_k is now ranking_size (the ids of PlaceMatch's ranking); the K the rule votes at "
+             "(vpr-evaluate --top-k, the paper's K) is ballot_depth, and a technique's top_k is its ballot's length",
+}
+
 VOTER_PARAMETERS: tuple[Param, ...] = (
     Param("rule", "condorcet", "voting rule (see the rule table)", validate=_rule),
     Param("fallback_rule", DEFAULT_FALLBACK_RULE, "rule that decides a frame the rule refuses (kemeny beyond its exact bound)",
           validate=_rule),
-    Param("top_k", 10, "ids of the fused ranking in PlaceMatch (0 = all)", minimum=0, maximum=100_000),
+    Param("ranking_size", 10, "ids of the fused ranking in PlaceMatch (0 = all); the K the rule votes at is "
+          "ballot_depth", minimum=0, maximum=100_000),
     Param("voters", (), "techniques to expect; ballots of others are ignored (empty: learned from arrivals)"),
     Param("min_voters", 1, "fewest ballots a frame needs after the timeout (else it is dropped)", minimum=1,
           maximum=1000),
@@ -46,7 +53,7 @@ VOTER_PARAMETERS: tuple[Param, ...] = (
     Param("max_ids", 1000, "longest ballot accepted (longer ones are rejected unread)", minimum=1,
           maximum=1_000_000),
     Param("ballot_depth", 0, "ids of each ballot the rule reads, its first ones (0 = all): the K of "
-          "vpr-evaluate --top-k and --select, so that ballots of top_k 20 can be voted at K = 5", minimum=0,
+          "vpr-evaluate --top-k and --select, so that technique ballots of top_k 20 can be voted at K = 5", minimum=0,
           maximum=1_000_000),
     Param("reference_set", "", "the reference map ballots must name (empty: the map's, or learned from the "
           "first decided frame, then fixed)"),

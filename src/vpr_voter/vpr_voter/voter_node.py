@@ -36,7 +36,7 @@ from vpr_voter.sequence import warm_up as warm_up_sequence
 from vpr_voter.voter_core import (Recorder, VoterCore, calibration_warning, open_voting_warning, read_map, sync_config,
                                   voting_settings)
 from vpr_voter.voter_diagnostics import VoterDiagnostics
-from vpr_voter.voter_interface import VOTER_PARAMETERS
+from vpr_voter.voter_interface import RENAMED_PARAMETERS, VOTER_PARAMETERS
 from vpr_voter.voter_messages import place_match, pose_with_covariance
 from vpr_voter.voting import warm_up
 
@@ -55,7 +55,7 @@ class VoterNode(ManagedNode):
         self.reported: dict[str, int] = {}  # the node's own /diagnostics counts at the previous report
         self.subscription = self.tick = self.diagnostics_timer = self.record = None
         self.match_publisher = self.pose_publisher = self.diagnostics_publisher = self.reset_service = None
-        super().__init__("voter", lambda overrides: VOTER_PARAMETERS, **kwargs)
+        super().__init__("voter", lambda overrides: VOTER_PARAMETERS, RENAMED_PARAMETERS, **kwargs)
 
     def check_values(self, values: dict[str, Any]) -> None:
         sync_config(values), voting_settings(values)
