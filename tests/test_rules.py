@@ -480,9 +480,8 @@ def test_warm_up_for_the_live_voter_leaves_the_parallel_loop_out():
     import subprocess
     import sys
 
-    code = ("import sys; from vpr_voter.rules import DRIVERS; from vpr_voter.voting import warm_up; "
-            "warm_up(['borda'], parallel=sys.argv[1] == 'both'); "
-            "print(len(DRIVERS.serial.signatures), len(DRIVERS.parallel.signatures))")
+    code = ("import sys; from vpr_voter import voting; voting.warm_up(['borda'], parallel=sys.argv[1] == 'both'); "
+            "loops = voting._loops['borda']; print(len(loops.serial.signatures), len(loops.parallel.signatures))")
     for loops, expected in (("serial", "1 0"), ("both", "1 1")):
         done = subprocess.run([sys.executable, "-c", code, loops], capture_output=True, text=True, timeout=600)
         assert done.returncode == 0, done.stderr

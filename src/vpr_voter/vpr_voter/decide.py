@@ -1,11 +1,13 @@
 """Deciding frames with a rule: validate each frame, prepare it (`profile.prepare_frame`), apply the
 rule's kernel, rank the candidates by (rounded score, tie-break order).
 
-`Drivers(kernels)` compiles the loop over F frames for the registered kernels (rule number r is
-kernels[r]) twice: serially (the single-frame API and the single-threaded batch) and with `prange`
-over the frames (the batch API). All rules share these two compiled loops: numba copies every
-function a compiled function calls into it, so one loop per rule would compile the frame
-preparation and the ranking once per rule.
+`Drivers(kernels)` compiles the loop over F frames for the given rules' kernels (rule number r is the
+r-th of them) twice: serially (the single-frame API and the single-threaded batch) and with `prange`
+over the frames (the batch API). numba copies every function a compiled function calls into it, so
+a loop over more rules costs more to compile, and each loop compiles the frame preparation and the
+ranking again: a process compiles one loop for the rules it uses together (a voter's rule and its
+fallback, the evaluator's rules), not one for every registered rule nor one per rule. Each loop is
+cached by numba under a name made of its rules' names (`loop_name`).
 
 The loops return (ranking, ranked scores, info): ranking (F, N K) int64 candidate ids best first,
 NO_DECISION past the frame's C candidates; the rule's rounded scores beside them (NaN past C);
@@ -13,14 +15,16 @@ info (F, INFO) per frame at the column indices below.
 """
 from __future__ import annotations
 
+import hashlib
 import types
-from typing import Callable, Sequence
+from typing import Callable, Mapping
 
 import numpy as np
-from numba import literal_unroll
+from numba import literal_unroll, types as nb
 
 from vpr_msgs_py.ballot import NO_PROBLEM
-from vpr_voter.compiled import inline_kernel, kernel as compile_serial, parallel_kernel as compile_parallel, prange
+from vpr_voter.compiled import (inline_kernel, is_cached, kernel as compile_serial, parallel_kernel as compile_parallel,
+                                prange)
 from vpr_voter.profile import frame_problem, prepare_frame, rounded
 from vpr_voter.result import NO_DECISION
 
@@ -104,13 +108,33 @@ def _decide_frames(rule, ids, scores, lengths, weights, order, options):
     return ranking, ranked_scores, info
 
 
-class Drivers:
-    """The serial and the parallel loop over frames for `kernels` (compiled on first use)."""
+# The one signature the APIs call the loops with (`voting` passes C-contiguous arrays of these types).
+SIGNATURE = (nb.int64, nb.int64[:, :, ::1], nb.float64[:, :, ::1], nb.int64[:, ::1], nb.float64[:, ::1], nb.int64,
+             nb.float64[::1])
 
-    def __init__(self, kernels: Sequence[Callable]):
-        one = compile_serial(_bound(_decide_frame, "decide_frame", KERNELS=tuple(kernels)))
-        self.serial = compile_serial(_bound(_decide_frames, "decide_frames", decide_frame=one))
-        self.parallel = compile_parallel(_bound(_decide_frames, "decide_frames_in_parallel", decide_frame=one))
+
+def loop_name(rules: tuple[str, ...]) -> str:
+    """The name numba caches the loops for `rules` under: the names joined, or for more than four a digest."""
+    if len(rules) <= 4:
+        return "__".join(rules)
+    return f"{len(rules)}_rules_{hashlib.sha1(','.join(rules).encode()).hexdigest()[:10]}"
+
+
+class Drivers:
+    """The serial and the parallel loop over frames for `kernels` (rule name -> kernel), compiled on first
+    use; `numbers[name]` is the rule number the loops take."""
+
+    def __init__(self, kernels: Mapping[str, Callable]):
+        self.rules = tuple(kernels)
+        self.numbers = {name: number for number, name in enumerate(self.rules)}
+        name = loop_name(self.rules)
+        one = compile_serial(_bound(_decide_frame, f"decide_frame__{name}", KERNELS=tuple(kernels.values())))
+        self.serial = compile_serial(_bound(_decide_frames, f"decide_frames__{name}", decide_frame=one))
+        self.parallel = compile_parallel(_bound(_decide_frames, f"decide_frames_in_parallel__{name}", decide_frame=one))
+
+    def cached(self, parallel: bool) -> bool:
+        """Whether the loops (the parallel one too when `parallel`) load from numba's cache, not compile."""
+        return all(is_cached(loop, SIGNATURE) for loop in (self.serial, self.parallel)[:1 + parallel])
 
 
 def _bound(template: Callable, name: str, **names) -> Callable:

@@ -1,7 +1,10 @@
 """The two voting APIs, with identical answers: `vote` for one frame (the live voter) and
 `vote_batch` for F frames held as (F, N, K) arrays (the evaluator). Both run the rule's one compiled
 kernel (`rules`) through the same loop (`decide`): `vote` on one frame, `vote_batch` on F frames
-in parallel. `warm_up` compiles (or loads from numba's cache) the kernels a caller will use.
+in parallel. Each rule is decided by the loop compiled for the rules `warm_up` was given together (a
+voter's rule and its fallback), else by a loop of its own: a process compiles the kernels of the rules
+it uses only. `warm_up` compiles (or loads from numba's cache) them before the first frame, saying so
+in one line when they compile.
 
     >>> vote("borda", [([3, 1], [0.9, 0.2]), ([1, 3], [0.8, 0.1])]).winner
     1
@@ -20,17 +23,18 @@ from __future__ import annotations
 
 import time
 from dataclasses import replace
-from typing import Any, Iterable, Sequence
+from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 
 from vpr_msgs_py.ballot import validate_ballot
 from vpr_msgs_py.errors import VotingInputError
-from vpr_voter.decide import CANDIDATES, CONFIDENCE, PROBLEM, REFUSED, VOTER, WINNER
+from vpr_voter.compiled import compile_notice, say as on_stderr
+from vpr_voter.decide import CANDIDATES, CONFIDENCE, PROBLEM, REFUSED, VOTER, WINNER, Drivers
 from vpr_voter.profile import (PAD, WEIGHT_NAN, WEIGHT_NEGATIVE, check_weight_count, padded_lengths, tie_break_order,
                                weight_problem_message)
 from vpr_voter.result import NO_DECISION, BatchResult, VoteResult
-from vpr_voter.rules import DRIVERS, RULE_NUMBERS, RULES, get_rule
+from vpr_voter.rules import RULES, get_rule
 
 Ballots = Sequence[tuple[Sequence[int], Sequence[float]]]
 
@@ -39,6 +43,25 @@ _NO_IDS = np.zeros(0, np.int64)
 _NO_SCORES = np.zeros(0)
 _unit_weights: dict[int, np.ndarray] = {}  # (1, N) ones, by N
 _full_lengths: dict[tuple[int, int], np.ndarray] = {}  # (1, N) lengths K of full ballots, by (N, K)
+_loops: dict[str, Drivers] = {}  # rule name -> the loops that decide it in this process
+# What compiling costs with an empty cache, for `warm_up`'s notice (benchmarks/bench_startup.py measures it):
+# the first loop of a process (the frame preparation and ranking included), each further rule, the parallel loop.
+COMPILE_S = {"first": 15.0, "rule": 3.0, "parallel": 6.0}
+
+
+def decide_together(rules: Iterable[str], drivers: Drivers | None = None) -> None:
+    """From now on in this process, the `rules` not decided yet (by a call or an earlier `decide_together`)
+    are decided by one loop (`drivers`, by default a new one for them; compiled on first use)."""
+    new = [name for name in dict.fromkeys(rules) if name not in _loops and get_rule(name)]
+    if new:
+        _loops.update(dict.fromkeys(new, drivers or Drivers({name: RULES[name].kernel for name in new})))
+
+
+def _drivers(rule: str) -> Drivers:
+    """The loops deciding `rule`: those `warm_up` compiled it in, else its own (compiled on first use)."""
+    if rule not in _loops:
+        _loops[rule] = Drivers({rule: RULES[rule].kernel})
+    return _loops[rule]
 
 
 def rule_names() -> list[str]:
@@ -61,7 +84,8 @@ def vote(
         get_rule(fallback_rule)
     ids, scores, lengths = _frame_arrays(ballots)
     w = _weight_rows(weights, len(ballots), 1)
-    ranking, ranked, info = DRIVERS.serial(RULE_NUMBERS[rule], ids, scores, lengths, w, order, values)
+    drivers = _drivers(rule)
+    ranking, ranked, info = drivers.serial(drivers.numbers[rule], ids, scores, lengths, w, order, values)
     winner, confidence, candidates, refused, problem, _ = info[0].tolist()
     if problem:
         _raise_problem(info, ids, scores, lengths, w, batch=False)
@@ -112,8 +136,9 @@ def vote_batch(
         raise VotingInputError(f"id -1 pads the end of a ballot only; the ballot of voter {bad_voter} in frame "
                                f"{bad_frame} has an id after its padding: {ids[bad_frame, bad_voter].tolist()}")
     w = _weight_rows(weights, voters, frames)
-    run = DRIVERS.parallel if parallel else DRIVERS.serial
-    ranking, ranked, info = run(RULE_NUMBERS[rule], ids, scores, lengths, w, order, values)
+    drivers = _drivers(rule)
+    run = drivers.parallel if parallel else drivers.serial
+    ranking, ranked, info = run(drivers.numbers[rule], ids, scores, lengths, w, order, values)
     if info[:, PROBLEM].any():
         _raise_problem(info, ids, scores, lengths, w, batch=True)
     width = max(int(info[:, CANDIDATES].max(initial=0)), 1)
@@ -125,11 +150,20 @@ def vote_batch(
     return result
 
 
-def warm_up(rules: Iterable[str], parallel: bool = True) -> dict[str, float]:
+def warm_up(rules: Iterable[str], parallel: bool = True, say: Callable[[str], None] = on_stderr) -> dict[str, float]:
     """Compile (or load from numba's cache) the kernels of `rules` for both APIs, so that the first
-    frame does not pay for it; the seconds each rule took. `parallel=False` leaves out the batch
-    API's loop over every core (a third of the first compile), which the live voter, deciding one
-    frame at a time, never runs."""
+    frame does not pay for it; the seconds each rule took. The rules not yet compiled in this process
+    get one loop together (`decide`), which decides them from now on. `parallel=False` leaves out the
+    batch API's loop over every core (a third of the first compile), which the live voter, deciding
+    one frame at a time, never runs. When anything compiles, `say` gets one line saying so first."""
+    rules = list(dict.fromkeys(rules))
+    for name in rules:
+        get_rule(name)
+    decide_together(rules)
+    loops = list({id(_loops[name]): _loops[name] for name in rules}.values())
+    if not all(d.cached(parallel) for d in loops):
+        cost = COMPILE_S["first"] + COMPILE_S["rule"] * (len(rules) - 1) + COMPILE_S["parallel"] * parallel
+        say(compile_notice(f"the voting kernels for {', '.join(rules)}", cost))
     ids, scores = np.array([[[0, 1], [1, PAD]]]), np.array([[[1.0, 0.5], [0.7, 0.0]]])
     ballots = [(ids[0, 0], scores[0, 0]), (ids[0, 1, :1], scores[0, 1, :1])]
     seconds = {}

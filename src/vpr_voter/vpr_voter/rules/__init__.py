@@ -16,7 +16,9 @@ PAPER_RULES: tuple[str, ...] = ("plurality", "borda", "condorcet", "contingent",
 RULES: dict[str, Rule] = {name: REGISTRY[name] for name in PAPER_RULES}
 RULES.update({name: r for name, r in REGISTRY.items() if name not in RULES})
 RULE_NUMBERS: dict[str, int] = {name: number for number, name in enumerate(RULES)}
-DRIVERS = Drivers([r.kernel for r in RULES.values()])  # the compiled loops over frames, rule r = RULE_NUMBERS[name]
+# The loops over frames for every rule at once, rule r = RULE_NUMBERS[name] (for benchmarks; `voting` compiles
+# the loops of the rules a process uses).
+DRIVERS = Drivers({name: r.kernel for name, r in RULES.items()})
 
 
 def get_rule(name: str) -> Rule:
