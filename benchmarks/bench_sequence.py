@@ -77,6 +77,42 @@ def nordland_images(folder: Path) -> list[np.ndarray]:
     return [cv2.imread(str(folder / n)) for n in names]
 
 
+CACHE = REPO / "out" / "bench-cache"  # ignored by git: ballots computed once per data set and technique
+
+
+def nordland_similarities(cache: bool = True) -> tuple[dict[str, np.ndarray], list[set[int]]]:
+    """Nordland's HOG and SAD (queries, references) similarity matrices and its ground truth; the
+    matrices cached under out/bench-cache, keyed by the ground-truth file's size and time."""
+    from vpr_technique_nodes import registry
+
+    gt_file = NORDLAND / "ground_truth_new.npy"
+    truth = [set(int(i) for i in row[1]) for row in load_npy(gt_file)]
+    stat = gt_file.stat()
+    path = CACHE / f"nordland-hog-sad-{stat.st_size}-{int(stat.st_mtime)}.npz"
+    if cache and path.is_file():
+        with np.load(path) as stored:
+            return {name: stored[name] for name in ("hog", "sad")}, truth
+    queries, references = nordland_images(NORDLAND / "query"), nordland_images(NORDLAND / "ref")
+    matrices = {}
+    for name in ("hog", "sad"):
+        technique = registry.create(name)
+        technique.fit(references)
+        matrices[name] = technique.similarity_matrix(queries)
+    if cache:
+        CACHE.mkdir(parents=True, exist_ok=True)
+        np.savez(path, **matrices)
+    return matrices, truth
+
+
+def top_ballots(matrices: Sequence[np.ndarray], k: int = 20) -> tuple[np.ndarray, np.ndarray]:
+    """(F, N, k) ids and scores: each technique's top-k of each row, as `top_k` ranks them."""
+    from vpr_technique_nodes.technique import top_k
+
+    rankings = [[top_k(row, k) for row in m] for m in matrices]
+    return (np.stack([np.stack([r.ids.astype(np.int64) for r in rs]) for rs in rankings], axis=1),
+            np.stack([np.stack([r.scores.astype(np.float64) for r in rs]) for rs in rankings], axis=1))
+
+
 def local_contrast(differences: np.ndarray, window: int = R_WINDOW) -> np.ndarray:
     """SeqSLAM's local contrast enhancement of a (queries, references) difference matrix: each entry
     minus the mean, over the sample deviation, of its query's differences to the references within

@@ -24,10 +24,18 @@ def test_evidence_of_a_frame_follows_its_definitions():
     assert result.winner == 3
     evidence = frame_evidence(result, ballots)
     s1, s2 = result.scores[:2]
-    assert evidence.tolist() == pytest.approx([result.confidence, (s1 - s2) / (abs(s1) + abs(s2)), 2 / 4, 0.0])
+    assert evidence.tolist() == pytest.approx([result.confidence, (s1 - s2) / (abs(s1) + abs(s2)), 2 / 4, 0.0,
+                                               1.0, 0.0, 0.0])
     stage = SequenceStage(SequenceSettings("path", 3)).update(result.ranking, result.scores)
     with_stage = frame_evidence(result, ballots, stage)
     assert with_stage[3] == stage.confidence and with_stage[2] == 2 / 4  # the stage's winner is 3 too
+    hmm = SequenceStage(SequenceSettings("hmm", velocity_min=0.0, velocity_max=0.0), places=5)
+    for _ in range(3):
+        answer = hmm.update([1, 3], [2.0, 1.0])  # the stage settles on 1, the frame's vote says 3
+    evidence = dict(zip(FEATURES, frame_evidence(result, ballots, answer)))
+    lo, hi = min(result.scores), max(result.scores)
+    assert answer.winner == 1 and evidence["vote_agreement"] == pytest.approx((result.scores[1] - lo) / (hi - lo))
+    assert (evidence["belief_entropy"], evidence["lost"]) == (answer.entropy, answer.lost) and 0 < answer.lost < 1
 
 
 def test_evidence_is_zero_without_a_decision():
@@ -44,13 +52,17 @@ def random_frames(frames=40, voters=4, k=5, places=30, seed=0):
     return ids.astype(np.int64), scores
 
 
-@pytest.mark.parametrize("rule", ["borda", "condorcet", "irv"])
-def test_batch_evidence_equals_the_frame_evidence(rule):
+@pytest.mark.parametrize("rule,sequence", [("borda", "path"), ("condorcet", "path"), ("irv", "path"),
+                                           ("borda", "hmm"), ("plurality", "hmm")])
+def test_batch_evidence_equals_the_frame_evidence(rule, sequence):
     ids, scores = random_frames()
     batch = vote_batch(rule, ids, scores)
-    stage_batch = sequence_batch(SequenceSettings("path", 4), batch.ranking, batch.scores, places=30)
+    stage_batch = sequence_batch(SequenceSettings(sequence, 4), batch.ranking, batch.scores, places=30)
     evidence = batch_evidence(batch, ids, stage_batch)
-    stage = SequenceStage(SequenceSettings("path", 4), places=30)
+    if sequence == "hmm":
+        assert evidence[:, FEATURES.index("lost")].any() and evidence[:, FEATURES.index("belief_entropy")].any()
+    assert 0 < evidence[:, FEATURES.index("vote_agreement")].mean() < 1
+    stage = SequenceStage(SequenceSettings(sequence, 4), places=30)
     for f in range(len(ids)):
         ballots = [(row[row >= 0], s[row >= 0]) for row, s in zip(ids[f], scores[f])]
         result = vote(rule, ballots)
@@ -88,7 +100,23 @@ def test_isotonic_map_takes_the_most_informative_feature_and_is_monotone():
 def test_a_split_without_mistakes_gives_a_smoothed_constant():
     calibration = fit_calibration(np.random.default_rng(0).random((8, 4)), np.ones(8, bool))
     assert calibration.method == "constant"
-    assert calibration.probability([0.5, 0.5, 0.5, 0.0]) == pytest.approx(9 / 10)
+    assert calibration.probability([0.5, 0.5, 0.5] + [0.0] * 4) == pytest.approx(9 / 10)
+
+
+def test_a_file_of_the_four_features_before_the_lost_state_still_loads_and_is_flagged(tmp_path):
+    old = {"method": "logistic", "features": ["rule_confidence", "margin", "agreement", "sequence_score"],
+           "coefficients": [1.0, -2.0, 0.5, 3.0], "intercept": -1.5, "rule": "borda", "k": 20, "sequence": "hmm",
+           "sequence_settings": {"sequence": "hmm", "velocity_min": 0.8, "velocity_max": 1.2, "hmm_band": 1,
+                                 "hmm_floor": 1.0}}
+    path = tmp_path / "old.json"
+    path.write_text(json.dumps({"format": "vpr-ensemble calibration 1", "calibrations": [old]}))
+    loaded = load_calibration(path, rule="borda", sequence="hmm")
+    evidence = np.array([0.4, 0.2, 0.5, 0.7, 0.9, 0.3, 0.1])  # today's evidence; the map reads its four
+    z = -1.5 + 0.4 - 0.4 + 0.25 + 2.1
+    assert loaded.probability(evidence) == pytest.approx(1 / (1 + np.exp(-z)))
+    used = {"sequence": "hmm", "velocity_min": 0.8, "velocity_max": 1.2, "hmm_band": 1, "hmm_floor": 1.0}
+    assert loaded.differences(dict(used, hmm_lost=0.0)) == []
+    assert loaded.differences(dict(used, hmm_lost=0.03)) == ["hmm_lost 0.03 (learned before the hmm had a lost state)"]
 
 
 def test_the_file_round_trips_and_picks_the_configuration(tmp_path):

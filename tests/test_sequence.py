@@ -108,38 +108,82 @@ def test_path_keeps_candidates_inside_the_map():
     assert result.ranking.max() <= 9  # the paths through 9 end at 9..13; only 9 is a place
 
 
-def hmm_by_matrix(frames_obs, settings, places):
-    """The hmm definition with a dense transition matrix: yields the belief after each frame."""
+def hmm_by_matrix(frames_obs, settings, places, with_lost=False):
+    """The hmm definition with a dense transition matrix over the places and the lost state (the last
+    row and column): yields the belief over the places after each frame (and P(lost) with_lost)."""
     low, high = settings.hmm_steps()
-    transition = np.zeros((places, places))  # [q, p]: from q to p
+    transition = np.zeros((places + 1, places + 1))  # [q, p]: from q to p
     for q in range(places):
         for d in range(low, high + 1):
             if 0 <= q + d < places:
-                transition[q, q + d] = 1.0 / (high - low + 1)
-    belief = np.full(places, 1.0 / places)
+                transition[q, q + d] = (1 - settings.hmm_lost) / (high - low + 1)
+        transition[q, places] = settings.hmm_lost
+    transition[places, :places] = settings.hmm_return / places
+    transition[places, places] = 1 - settings.hmm_return
+    belief = np.append(np.full(places, 1.0 / places), 0.0)
     for obs in frames_obs:
-        emission = np.full(places, settings.hmm_floor)
+        emission = np.append(np.full(places, settings.hmm_floor), settings.hmm_lost_emission)
         for p, o in obs.items():
             emission[p] += o
         belief = (belief @ transition) * emission
-        belief = belief / belief.sum() if belief.sum() > 0 else np.full(places, 1.0 / places)
-        yield belief
+        belief = belief / belief.sum() if belief.sum() > 0 else np.append(np.full(places, 1.0 / places), 0.0)
+        yield (belief[:places], belief[places]) if with_lost else belief[:places]
 
 
-@pytest.mark.parametrize("band,velocities,floor", [(1, (0.8, 1.2, 5), 1.0), (0, (2.0, 2.0, 1), 0.1),
-                                                  (3, (-1.0, 0.0, 2), 3.0)])
-def test_hmm_matches_its_definition(band, velocities, floor):
-    settings = SequenceSettings("hmm", 10, *velocities, hmm_band=band, hmm_floor=floor)
+@pytest.mark.parametrize("band,velocities,floor,lost", [(1, (0.8, 1.2, 5), 1.0, (0.03, 0.3, 1.1)),
+                                                       (0, (2.0, 2.0, 1), 0.1, (0.0, 0.3, 1.1)),
+                                                       (3, (-1.0, 0.0, 2), 3.0, (0.2, 1.0, 3.5)),
+                                                       (1, (0.8, 1.2, 5), 1.0, (0.5, 0.0, 0.5))])
+def test_hmm_matches_its_definition(band, velocities, floor, lost):
+    settings = SequenceSettings("hmm", 10, *velocities, hmm_band=band, hmm_floor=floor, hmm_lost=lost[0],
+                                hmm_return=lost[1], hmm_lost_emission=lost[2])
     ids, scores = random_rankings(25, 5)
     stage = SequenceStage(settings, places=PLACES, ranking_size=PLACES)
     frames_obs = [reference_observations(*listed(ids, scores, f)) for f in range(len(ids))]
-    for f, belief in enumerate(hmm_by_matrix(frames_obs, settings, PLACES)):
+    for f, (belief, gone) in enumerate(hmm_by_matrix(frames_obs, settings, PLACES, with_lost=True)):
         got = stage.update(*listed(ids, scores, f))
         order = sorted(range(PLACES), key=lambda p: (-round(belief[p], 9), p))
         assert got.ranking.tolist() == order
         np.testing.assert_allclose(got.scores, belief[order], atol=1e-9)
         w = order[0]
         assert got.confidence == pytest.approx(belief[max(w - band, 0):w + band + 1].sum(), abs=1e-9)
+        assert got.lost == pytest.approx(gone, abs=1e-9)
+        q = belief[belief > 0] / belief.sum()
+        assert got.entropy == pytest.approx(-np.sum(q * np.log(q)) / np.log(PLACES), abs=1e-9)
+
+
+def off_map_rankings(seed: int = 0, places: int = 300, width: int = 10):
+    """A route that leaves the map: frames 0-79 at places 0-79, 80-119 off the map (random rankings, a
+    drifting decoy 200, 201, ... near the top of most), 120-199 back at places 80-159. On the map the
+    true place is ranked first in 80% of the frames, elsewhere in the ranking in half of the others.
+    Returns (ids, scores, true place per frame, -1 off the map)."""
+    rng = np.random.default_rng(seed)
+    ids = np.full((200, width), -1, np.int64)
+    truth = np.full(200, -1)
+    for t in range(200):
+        row = rng.choice(places, width, replace=False)
+        truth[t] = t if t < 80 else t - 40 if t >= 120 else -1
+        if truth[t] >= 0 and rng.random() < 0.8:
+            row[0] = truth[t]
+        elif truth[t] >= 0 and rng.random() < 0.5:
+            row[int(rng.integers(1, width))] = truth[t]
+        elif truth[t] < 0 and rng.random() < 0.6:
+            row[int(rng.integers(0, 3))] = 200 + t - 80
+        _, first = np.unique(row, return_index=True)
+        ids[t, :len(first)] = row[np.sort(first)]
+    return ids, np.where(ids >= 0, np.arange(width, 0, -1.0), np.nan), truth
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_the_hmm_knows_when_it_is_lost_and_relocalises_after(seed):
+    ids, scores, truth = off_map_rankings(seed)
+    stage = sequence_batch(SequenceSettings("hmm"), ids, scores, places=300)
+    on_map, off_map = slice(40, 80), slice(90, 120)  # settled on the map; 10 frames into the stretch
+    back = np.flatnonzero(np.abs(stage.winners[120:] - truth[120:]) <= 1)
+    assert len(back) and back[0] <= 16  # the first correct answer, frames after the map resumes (plain: never)
+    assert np.mean(np.abs(stage.winners[140:] - truth[140:]) <= 1) >= 0.9
+    assert stage.confidence[off_map].max() < 0.5 * np.median(stage.confidence[on_map])
+    assert np.median(stage.lost[off_map]) > np.median(stage.lost[on_map])
 
 
 def test_hmm_follows_a_route_through_frames_without_a_decision():
@@ -162,7 +206,7 @@ def test_live_stage_equals_the_batch_with_resets_and_empty_frames(sequence):
             stage.reset()
         got, expected = stage.update(*listed(ids, scores, f)), batch.frame(f)
         assert got.winner == expected.winner
-        assert got.confidence == expected.confidence
+        assert (got.confidence, got.lost, got.entropy) == (expected.confidence, expected.lost, expected.entropy)
         np.testing.assert_array_equal(got.ranking, expected.ranking)
         np.testing.assert_array_equal(got.scores, expected.scores)
 
@@ -215,6 +259,11 @@ def test_bad_settings_and_input_are_refused_with_what_to_do():
     for floor in (0.0, -1.0, float("nan")):
         with pytest.raises(SequenceError, match="hmm_floor must be in"):
             SequenceSettings("hmm", hmm_floor=floor)
+    for name, value in (("hmm_lost", -0.1), ("hmm_return", 1.5), ("hmm_lost", float("nan"))):
+        with pytest.raises(SequenceError, match=f"{name} must be a probability in"):
+            SequenceSettings("hmm", **{name: value})
+    with pytest.raises(SequenceError, match="hmm_lost_emission must be in"):
+        SequenceSettings("hmm", hmm_lost_emission=0.0)
     with pytest.raises(SequenceError, match="reference set's size"):
         SequenceStage(SequenceSettings("hmm"))
     with pytest.raises(SequenceError, match="beyond the 10 places"):
@@ -227,7 +276,7 @@ def test_bad_settings_and_input_are_refused_with_what_to_do():
 
 def test_the_hmm_emission_floor_defaults_to_a_likelihood_ratio_of_two():
     assert SequenceSettings("hmm").hmm_floor == 1.0
-    standing = SequenceSettings("hmm", velocity_min=0.0, velocity_max=0.0, hmm_band=0)  # the belief stays put
+    standing = SequenceSettings("hmm", velocity_min=0.0, velocity_max=0.0, hmm_band=0, hmm_lost=0.0)  # stays put
     stage = SequenceStage(standing, places=4, ranking_size=4)
     result = stage.update([2, 1], [5.0, 1.0])  # observations 1 and 0: emissions 2 and 1, unlisted 1
     assert result.winner == 2

@@ -7,10 +7,18 @@ Evidence of a decided frame (`FEATURES`, each in [0, 1]):
   0 when they tie): scale-free, so that rules' units and the number of voters do not matter;
 - ``agreement``: the share of the frame's ballots (empty ones, abstentions, included) whose first
   id is the decision (the sequence stage's winner when a stage runs, else the rule's);
-- ``sequence_score``: the sequence stage's confidence (`sequence.SequenceResult`), 0 without a stage.
+- ``sequence_score``: the sequence stage's confidence (`sequence.SequenceResult`), 0 without a stage;
+- ``vote_agreement``: the frame's own observation of the decision, ``o_t(winner)`` (the rule's scores
+  min-max normalised over its ranking, `sequence.observations`): 1 when the stage's winner is the
+  rule's winner (always, without a stage), 0 when the rule's ranking does not list it or lists it last;
+- ``belief_entropy``: the hmm's on-map belief's entropy over ln(places) (`SequenceResult.entropy`),
+  0 without the hmm;
+- ``lost``: the hmm's P(lost) (`SequenceResult.lost`), 0 without the hmm.
 A frame without a decision (winner -1) has no evidence: its confidence is 0, never calibrated.
+A file learned before the last three features existed names only the first four and still loads
+(its map reads the features it names).
 
-Maps (`method`): ``logistic`` (default), P = 1 / (1 + exp(-(b + w . x))) over the four features
+Maps (`method`): ``logistic`` (default), P = 1 / (1 + exp(-(b + w . x))) over the features
 (scikit-learn's LogisticRegression on standardised features, L2, its strength chosen by
 cross-validation on the calibration split; stored in the features' own units); ``isotonic``, a non-decreasing step map of the one feature with the best AUC-PR on the
 calibration split (scikit-learn's IsotonicRegression; linear between its breakpoints, clipped
@@ -31,11 +39,14 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from vpr_voter.result import NO_DECISION, BatchResult, VoteResult
+from vpr_voter.sequence import observations
 
 FORMAT = "vpr-ensemble calibration 1"
-FEATURES: tuple[str, ...] = ("rule_confidence", "margin", "agreement", "sequence_score")
+FEATURES: tuple[str, ...] = ("rule_confidence", "margin", "agreement", "sequence_score", "vote_agreement",
+                             "belief_entropy", "lost")
 METHODS: tuple[str, ...] = ("logistic", "isotonic")
 ECE_BINS = 10
+LOST_SETTINGS = ("hmm_lost", "hmm_return", "hmm_lost_emission")  # the hmm's lost state (compared by `differences`)
 
 Ballots = Sequence[tuple[Sequence[int], Sequence[float]]]
 
@@ -51,8 +62,17 @@ def _margin(s1: float, s2: float) -> float:
     return (s1 - s2) / spread if spread > 0 else 0.0
 
 
+def _observation_of(winner: int, ids: np.ndarray, scores: np.ndarray) -> float:
+    """The rule's min-max observation of `winner` in its ranking (`ids` -1 padded), 0 when unlisted."""
+    ids = np.ascontiguousarray(ids, dtype=np.int64)
+    listed = np.flatnonzero(ids == winner)
+    if not len(listed):
+        return 0.0
+    return float(observations(ids, np.ascontiguousarray(np.where(ids >= 0, scores, 0.0), dtype=np.float64))[listed[0]])
+
+
 def frame_evidence(result: VoteResult, ballots: Ballots, sequence: Any | None = None) -> np.ndarray:
-    """(4,) evidence of one decided frame (see `FEATURES`): its vote, its ballots as given to `vote`,
+    """(len(FEATURES),) evidence of one decided frame (see `FEATURES`): its vote, its ballots as given to `vote`,
     and the sequence stage's `SequenceResult` when a stage runs. All 0 for a frame without a decision."""
     winner = int(sequence.winner) if sequence is not None else int(result.winner)
     if result.winner == NO_DECISION or winner == NO_DECISION:
@@ -62,11 +82,14 @@ def frame_evidence(result: VoteResult, ballots: Ballots, sequence: Any | None = 
     agreeing = sum(1 for ids, _ in ballots if len(ids) and int(ids[0]) == winner)
     agreement = agreeing / len(ballots) if len(ballots) else 0.0
     sequence_score = float(sequence.confidence) if sequence is not None else 0.0
-    return np.array([float(result.confidence), margin, agreement, sequence_score])
+    vote_agreement = _observation_of(winner, np.asarray(result.ranking), np.asarray(result.scores, dtype=np.float64))
+    entropy, lost = (float(getattr(sequence, "entropy", 0.0)), float(getattr(sequence, "lost", 0.0))) \
+        if sequence is not None else (0.0, 0.0)
+    return np.array([float(result.confidence), margin, agreement, sequence_score, vote_agreement, entropy, lost])
 
 
 def batch_evidence(result: BatchResult, ids: np.ndarray, sequence: Any | None = None) -> np.ndarray:
-    """(F, 4) evidence of F frames: their `BatchResult`, their (F, N, K) ballot ids (-1 padded) and the
+    """(F, len(FEATURES)) evidence of F frames: their `BatchResult`, their (F, N, K) ballot ids (-1 padded) and the
     sequence stage's `SequenceBatch` when a stage runs; equal to `frame_evidence` frame by frame."""
     winners = np.asarray(sequence.winners if sequence is not None else result.winners, dtype=np.int64)
     decided = (result.winners != NO_DECISION) & (winners != NO_DECISION)
@@ -79,7 +102,12 @@ def batch_evidence(result: BatchResult, ids: np.ndarray, sequence: Any | None = 
     voters = ids.shape[1]
     agreement = (ids[:, :, 0] == winners[:, None]).sum(axis=1) / voters if voters else np.zeros(len(winners))
     sequence_score = np.asarray(sequence.confidence, dtype=np.float64) if sequence is not None else np.zeros(len(winners))
-    evidence = np.column_stack([result.confidence, margin, agreement, sequence_score])
+    vote_agreement = np.array([_observation_of(int(w), r, s)
+                               for w, r, s in zip(winners, result.ranking, result.scores)])
+    zeros = np.zeros(len(winners))
+    entropy = np.asarray(getattr(sequence, "entropy", zeros), dtype=np.float64) if sequence is not None else zeros
+    lost = np.asarray(getattr(sequence, "lost", zeros), dtype=np.float64) if sequence is not None else zeros
+    evidence = np.column_stack([result.confidence, margin, agreement, sequence_score, vote_agreement, entropy, lost])
     evidence[~decided] = 0.0
     return evidence
 
@@ -193,7 +221,8 @@ class Calibration:
                     techniques: Sequence[str] = ()) -> list[str]:
         """What of a voter's configuration differs from the one this map was learned for, one phrase
         each: the sequence stage's settings that shape its score (path: sequence_length and the
-        velocities; hmm: the velocities' centre, hmm_band, hmm_floor) and the techniques (when both
+        velocities; hmm: the velocities' centre, hmm_band, hmm_floor and the lost state's settings, a file
+        from before the lost state counting as hmm_lost 0) and the techniques (when both
         name them). Values the file does not record are not compared."""
         learned = self.configuration
         out = []
@@ -201,9 +230,11 @@ class Calibration:
         used = dict(sequence_settings or {})
         if stage and used and stage.get("sequence") == used.get("sequence") and used.get("sequence") != "none":
             names = (("sequence_length", "velocity_min", "velocity_max", "velocity_steps") if used["sequence"] == "path"
-                     else ("velocity_min", "velocity_max", "hmm_band", "hmm_floor"))
+                     else ("velocity_min", "velocity_max", "hmm_band", "hmm_floor") + LOST_SETTINGS)
             out += [f"{name} {used[name]} (learned with {stage[name]})" for name in names
                     if name in stage and name in used and used[name] != stage[name]]
+            if used["sequence"] == "hmm" and "hmm_lost" not in stage and used.get("hmm_lost", 0.0) > 0.0:
+                out.append(f"hmm_lost {used['hmm_lost']} (learned before the hmm had a lost state)")
         if techniques and learned.get("techniques") and sorted(techniques) != sorted(learned["techniques"]):
             out.append(f"voters {', '.join(techniques)} (learned with {', '.join(learned['techniques'])})")
         return out
@@ -222,7 +253,7 @@ class Calibration:
 
 def fit_calibration(evidence: np.ndarray, correct: np.ndarray, method: str = "logistic",
                     configuration: Mapping[str, Any] | None = None) -> Calibration:
-    """Learn the map on a calibration split: (F, 4) evidence of its decided frames and whether each
+    """Learn the map on a calibration split: (F, len(FEATURES)) evidence of its decided frames and whether each
     was correct (see the module's definitions of the methods)."""
     if method not in METHODS:
         raise CalibrationError(f"unknown calibration method {method!r}; use one of {', '.join(METHODS)}")

@@ -30,11 +30,25 @@ the places some observation in the window reaches (below `places` when that is k
 orders them by S (rounded to 1e-9) descending, then by id; confidence = S(winner): 1 when the
 winner's path runs through the fused winner of every frame of a full window.
 
-`hmm` (a forward filter, as in Hausler and Milford's multi-process fusion). A belief b over the
-`places` places, uniform after a reset. Per frame, predict: the place moves by d places, d uniform
-in ``[c - hmm_band, c + hmm_band]`` with ``c = floor((velocity_min + velocity_max) / 2 + 0.5)``
-(belief that moves beyond the map's ends is lost); update: ``b(p) *= hmm_floor + o_t(p)``;
-normalise to sum 1 (a belief with no mass left restarts uniform). `sequence_length` plays no part.
+`hmm` (a forward filter, as in Hausler and Milford's multi-process fusion), with a "lost" state:
+none of the map's places (the route has left the map, or the filter has lost its track). A belief b
+over the `places` places and P(lost) = b(lost), together summing to 1; after a reset b is uniform
+over the places and b(lost) = 0. Per frame, predict: on the map the place moves by d places, d
+uniform in ``[c - hmm_band, c + hmm_band]`` with ``c = floor((velocity_min + velocity_max) / 2 + 0.5)``
+(belief that moves beyond the map's ends is dropped), and each place's belief goes to the lost state
+with probability `hmm_lost`; the lost state stays with probability 1 - `hmm_return` and returns to
+each place with probability ``hmm_return / places``:
+``b'(p) = (1 - hmm_lost) * mean_d b(p - d) + b(lost) * hmm_return / places``,
+``b'(lost) = b(lost) * (1 - hmm_return) + hmm_lost * sum_p b(p)``; update: ``b(p) = b'(p) * (hmm_floor
++ o_t(p))``, ``b(lost) = b'(lost) * hmm_lost_emission`` (the lost state's emission, constant: it
+explains a frame better than a place the frame does not list when above hmm_floor, worse than its
+fused winner when below 1 + hmm_floor); normalise to sum 1 (a belief with no mass left restarts as
+after a reset). `hmm_lost` 0 is the plain filter (b(lost) stays 0). The lost state keeps every
+place's belief above ``b(lost) * hmm_return / places``, so the filter re-localises from the frames'
+evidence once they fit the map again, however long it was off it. `sequence_length` plays no part.
+The lost state's defaults (hmm_lost 0.03, hmm_return 0.3, hmm_lost_emission 1.1) were chosen on
+development data only: frames 0-499 of Nordland with references 300-399 removed from the map and
+queries 300-399 off it (benchmarks/bench_offmap.py --development), for the highest on-map accuracy.
 `hmm_floor` bounds what one frame can say: the fused winner is at most ``1 + 1 / hmm_floor`` times
 as likely as an unlisted place. Fused rankings' errors are not independent from frame to frame (a
 decoy that resembles the query resembles its neighbours too), so a frame's evidence must stay weak
@@ -44,7 +58,14 @@ as the lowest floor within one standard error of the best there (Borda over HOG 
 Nordland frames 0-499: 0.848, against 0.856 at 2.0 and 0.788 at the earlier 0.1; Corridor: 1.000
 for floors 0.3 to 2.0).
 The ranking orders places by b (rounded to 1e-9) descending, then by id; confidence = the belief
-within +-hmm_band places of the winner.
+within +-hmm_band places of the winner (b sums to 1 - P(lost) over the places, so this is the on-map
+belief's share near the winner times 1 - P(lost)). `SequenceResult.lost` = b(lost);
+`SequenceResult.entropy` = ``-sum_p q(p) ln q(p) / ln(places)`` of the on-map belief q = b / (1 -
+b(lost)), in [0, 1] (0 with one place).
+
+Off the map the path has no state to lose: its window holds only the last n frames, so it
+re-localises once n frames fit the map again, and its confidence off the map is the best straight
+path's mean observation through decoys (no lost state is defined for it).
 
 Rankings are cut to `ranking_size` places. With no observation in the window (path) the answer is
 NO_DECISION (-1) with confidence 0 and an empty ranking; the hmm always answers.
@@ -82,6 +103,9 @@ class SequenceSettings:
     velocity_steps: int = 5  # velocities from min to max, evenly spaced (1: velocity_min alone)
     hmm_band: int = 1  # +-places around the expected step of the hmm's transition
     hmm_floor: float = 1.0  # the hmm's emission of an unlisted place; the fused winner's is 1 + hmm_floor
+    hmm_lost: float = 0.03  # P(on the map -> lost) a frame (0: no lost state)
+    hmm_return: float = 0.3  # P(lost -> back on the map, at a place drawn uniformly) a frame
+    hmm_lost_emission: float = 1.1  # the lost state's emission, beside floor + o_t(p) of place p
 
     def __post_init__(self) -> None:
         if self.sequence not in SEQUENCE_STAGES:
@@ -100,6 +124,14 @@ class SequenceSettings:
         if not (np.isfinite(self.hmm_floor) and 0.0 < self.hmm_floor <= 1e6):
             raise SequenceError(f"hmm_floor must be in (0, 1e6], got {self.hmm_floor}: it is an unlisted place's "
                                 "emission beside the fused winner's 1 + hmm_floor (default 1.0)")
+        for name in ("hmm_lost", "hmm_return"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and 0.0 <= value <= 1.0):
+                raise SequenceError(f"{name} must be a probability in [0, 1] a frame, got {value} (hmm_lost 0: no "
+                                    "lost state)")
+        if not (np.isfinite(self.hmm_lost_emission) and 0.0 < self.hmm_lost_emission <= 1e6):
+            raise SequenceError(f"hmm_lost_emission must be in (0, 1e6], got {self.hmm_lost_emission}: the lost "
+                                "state's emission beside a place's hmm_floor + observation")
 
     @property
     def enabled(self) -> bool:
@@ -131,6 +163,8 @@ class SequenceResult:
     confidence: float
     ranking: np.ndarray  # int64
     scores: np.ndarray  # float64
+    lost: float = 0.0  # hmm: P(lost) after this frame; path: 0
+    entropy: float = 0.0  # hmm: the on-map belief's entropy over ln(places), in [0, 1]; path: 0
 
 
 @dataclass(frozen=True, eq=False)
@@ -141,10 +175,13 @@ class SequenceBatch:
     confidence: np.ndarray  # (F,) float64
     ranking: np.ndarray  # (F, R) int64
     scores: np.ndarray  # (F, R) float64
+    lost: np.ndarray  # (F,) float64, as SequenceResult.lost
+    entropy: np.ndarray  # (F,) float64, as SequenceResult.entropy
 
     def frame(self, f: int) -> SequenceResult:
         keep = self.ranking[f] != NO_DECISION
-        return SequenceResult(int(self.winners[f]), float(self.confidence[f]), self.ranking[f][keep], self.scores[f][keep])
+        return SequenceResult(int(self.winners[f]), float(self.confidence[f]), self.ranking[f][keep],
+                              self.scores[f][keep], float(self.lost[f]), float(self.entropy[f]))
 
     def __len__(self) -> int:
         return len(self.winners)
@@ -264,40 +301,56 @@ def _predicted(prefix: np.ndarray, p: int, low: int, high: int, width: int) -> f
 
 @compiled
 def _hmm_frame(belief: np.ndarray, prefix: np.ndarray, out: np.ndarray, ids: np.ndarray, obs: np.ndarray,
-               low: int, high: int, floor: float) -> None:
-    """One forward step of the hmm into `out`: the belief predicted by steps low..high (uniform), times
-    the frame's emissions (floor + observation), normalised; uniform when no mass is left. `prefix`
-    is scratch of len(belief) + 1."""
-    places = len(belief)
+               low: int, high: int, floor: float, lost: float, back: float, lost_emission: float) -> None:
+    """One forward step of the hmm into `out` (places + 1 entries, the last one the lost state): the
+    belief predicted by steps low..high (uniform) on the map, by the lost state's transitions in and
+    out (back to a place drawn uniformly), times the frame's emissions (floor + observation; the lost
+    state's lost_emission), normalised; uniform on the map when no mass is left. `prefix` is scratch of
+    len(belief)."""
+    places = len(belief) - 1
     width = high - low + 1
     prefix[0] = 0.0
     for q in range(places):
         prefix[q + 1] = prefix[q] + belief[q]
+    stay = 1.0 - lost
+    inflow = belief[places] * back / places
     for p in range(places):
-        out[p] = _predicted(prefix, p, low, high, width) * floor
+        out[p] = (stay * _predicted(prefix, p, low, high, width) + inflow) * floor
     for c in range(len(ids)):
         if ids[c] < 0:
             break
-        out[ids[c]] = _predicted(prefix, ids[c], low, high, width) * (floor + obs[c])
+        out[ids[c]] = (stay * _predicted(prefix, ids[c], low, high, width) + inflow) * (floor + obs[c])
+    out[places] = (belief[places] * (1.0 - back) + lost * prefix[places]) * lost_emission
     total = 0.0
-    for p in range(places):
+    for p in range(places + 1):
         total += out[p]
     if not total > 0.0:
-        out[:] = 1.0 / places
+        out[:places] = 1.0 / places
+        out[places] = 0.0
         return
-    for p in range(places):
+    for p in range(places + 1):
         out[p] /= total
 
 
 @compiled
-def _hmm_answer(belief: np.ndarray, band: int, size: int) -> tuple[np.ndarray, np.ndarray, float]:
-    """The hmm's ranking and confidence (the belief within +-band of the winner)."""
-    ids, scores = _ranked(np.arange(len(belief)), belief, size)
+def _hmm_answer(belief: np.ndarray, band: int, size: int) -> tuple[np.ndarray, np.ndarray, float, float, float]:
+    """The hmm's ranking of the places, its confidence (the belief within +-band of the winner), P(lost)
+    and the on-map belief's entropy over ln(places)."""
+    places = len(belief) - 1
+    ids, scores = _ranked(np.arange(places), belief[:places], size)
     w = ids[0]
     mass = 0.0
-    for p in range(max(w - band, 0), min(w + band + 1, len(belief))):
+    for p in range(max(w - band, 0), min(w + band + 1, places)):
         mass += belief[p]
-    return ids, scores, min(np.round(mass, _DIGITS), 1.0)
+    on_map = 1.0 - belief[places]
+    entropy = 0.0
+    if places > 1 and on_map > 0.0:
+        for p in range(places):
+            if belief[p] > 0.0:
+                q = belief[p] / on_map
+                entropy -= q * np.log(q)
+        entropy = min(max(entropy / np.log(places), 0.0), 1.0)
+    return ids, scores, min(np.round(mass, _DIGITS), 1.0), np.round(belief[places], _DIGITS), np.round(entropy, _DIGITS)
 
 
 @compiled
@@ -319,29 +372,39 @@ def _path_batch(ids: np.ndarray, obs: np.ndarray, starts: np.ndarray, shifts: np
         ranked[t, :len(r)] = s
         if len(r):
             winners[t], confidence[t] = r[0], s[0]
-    return winners, confidence, ranking, ranked
+    return winners, confidence, ranking, ranked, np.zeros(frames), np.zeros(frames)
+
+
+@compiled
+def _hmm_start(belief: np.ndarray) -> None:
+    """The belief after a reset: uniform over the places, not lost."""
+    places = len(belief) - 1
+    belief[:places] = 1.0 / places
+    belief[places] = 0.0
 
 
 @compiled
 def _hmm_batch(ids: np.ndarray, obs: np.ndarray, starts: np.ndarray, places: int, low: int, high: int,
-               band: int, floor: float, size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+               band: int, floor: float, lost: float, back: float, lost_emission: float,
+               size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     frames = ids.shape[0]
     size = min(size, places)
     ranking = np.full((frames, size), NO_DECISION, np.int64)
     ranked = np.full((frames, size), np.nan)
     winners = np.full(frames, NO_DECISION, np.int64)
-    confidence = np.zeros(frames)
-    belief, following, prefix = np.full(places, 1.0 / places), np.empty(places), np.empty(places + 1)
+    confidence, lost_share, entropy = np.zeros(frames), np.zeros(frames), np.zeros(frames)
+    belief, following, prefix = np.empty(places + 1), np.empty(places + 1), np.empty(places + 1)
+    _hmm_start(belief)
     for t in range(frames):
         if starts[t] == t:
-            belief[:] = 1.0 / places
-        _hmm_frame(belief, prefix, following, ids[t], obs[t], low, high, floor)
+            _hmm_start(belief)
+        _hmm_frame(belief, prefix, following, ids[t], obs[t], low, high, floor, lost, back, lost_emission)
         belief, following = following, belief
-        r, s, c = _hmm_answer(belief, band, size)
+        r, s, c, gone, h = _hmm_answer(belief, band, size)
         ranking[t, :len(r)] = r
         ranked[t, :len(r)] = s
-        winners[t], confidence[t] = r[0], c
-    return winners, confidence, ranking, ranked
+        winners[t], confidence[t], lost_share[t], entropy[t] = r[0], c, gone, h
+    return winners, confidence, ranking, ranked, lost_share, entropy
 
 
 # ---- the two APIs ----
@@ -393,8 +456,9 @@ class SequenceStage:
         """Forget every earlier frame: the next update starts a new sequence."""
         self.frames = 0
         if self.settings.sequence == "hmm":
-            self._belief = np.full(self.places, 1.0 / self.places)
-            self._following, self._prefix = np.empty(self.places), np.empty(self.places + 1)
+            self._belief, self._following = np.empty(self.places + 1), np.empty(self.places + 1)
+            self._prefix = np.empty(self.places + 1)
+            _hmm_start(self._belief)
 
     def _grow(self, extent: int, width: int) -> None:
         """Scratch arrays for places below `extent`, window rows `width` wide (kept rows padded)."""
@@ -422,11 +486,14 @@ class SequenceStage:
         obs = observations(ids, scores)
         self.frames += 1
         if self.settings.sequence == "hmm":
+            settings = self.settings
             _hmm_frame(self._belief, self._prefix, self._following, ids, obs, self._low, self._high,
-                       float(self.settings.hmm_floor))
+                       float(settings.hmm_floor), float(settings.hmm_lost), float(settings.hmm_return),
+                       float(settings.hmm_lost_emission))
             self._belief, self._following = self._following, self._belief
-            r, s, c = _hmm_answer(self._belief, int(self.settings.hmm_band), min(self.ranking_size, self.places))
-            return SequenceResult(int(r[0]), float(c), r, s)
+            size = min(self.ranking_size, self.places)
+            r, s, c, lost, entropy = _hmm_answer(self._belief, int(settings.hmm_band), size)
+            return SequenceResult(int(r[0]), float(c), r, s, float(lost), float(entropy))
         self._largest = max(self._largest, int(ids.max(initial=-1)))
         self._grow(self.places or self._largest + int(self._shifts.max(initial=0)) + 1, max(len(ids), 1))
         self._ids[:-1], self._obs[:-1] = self._ids[1:], self._obs[1:]  # the window, oldest row first
@@ -480,7 +547,9 @@ def sequence_batch(settings: SequenceSettings, ids: np.ndarray, scores: np.ndarr
     if settings.sequence == "hmm":
         low, high = settings.hmm_steps()
         return SequenceBatch(*_hmm_batch(ids, obs, frame_starts, places, low, high, int(settings.hmm_band),
-                                         float(settings.hmm_floor), int(ranking_size)))
+                                         float(settings.hmm_floor), float(settings.hmm_lost),
+                                         float(settings.hmm_return), float(settings.hmm_lost_emission),
+                                         int(ranking_size)))
     shifts = settings.shifts()
     extent = places if places else int(ids.max(initial=-1)) + int(shifts.max(initial=0)) + 1
     return SequenceBatch(*_path_batch(ids, obs, frame_starts, shifts, places, int(ranking_size), max(extent, 1)))

@@ -84,7 +84,8 @@ def voting_settings(values: Mapping[str, Any]) -> VotingSettings:
     of the rule, stage and K = ballot_depth, when set, read from its file). ValueError names what does not fit."""
     sequence = SequenceSettings(values["sequence"], int(values["sequence_length"]), float(values["velocity_min"]),
                                 float(values["velocity_max"]), int(values["velocity_steps"]), int(values["hmm_band"]),
-                                float(values["hmm_floor"]))
+                                float(values["hmm_floor"]), float(values["hmm_lost"]), float(values["hmm_return"]),
+                                float(values["hmm_lost_emission"]))
     depth = int(values["ballot_depth"])
     calibration = (load_calibration(values["calibration"], rule=values["rule"], sequence=sequence.sequence,
                                     k=depth or None)

@@ -87,6 +87,12 @@ VOTER_PARAMETERS: tuple[Param, ...] = (
     Param("hmm_band", 1, "+-places around the hmm's expected step", minimum=0, maximum=10_000),
     Param("hmm_floor", 1.0, "an unlisted place's hmm emission (the fused winner's is 1 + hmm_floor)",
           minimum=1e-9, maximum=1e6),
+    Param("hmm_lost", 0.03, "P(the hmm leaves the map for its lost state) a frame (0: no lost state)", minimum=0.0,
+          maximum=1.0),
+    Param("hmm_return", 0.3, "P(the hmm's lost state returns to the map, at a uniform place) a frame", minimum=0.0,
+          maximum=1.0),
+    Param("hmm_lost_emission", 1.1, "the hmm lost state's emission (beside a place's hmm_floor + observation)",
+          minimum=1e-9, maximum=1e6),
     Param("calibration", "", "calibration file of vpr-evaluate --calibrate: PlaceMatch.confidence becomes "
           "P(correct) (it must hold an entry for the rule and sequence stage, and for K = ballot_depth when set)",
           when="start"),
