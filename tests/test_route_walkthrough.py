@@ -75,7 +75,7 @@ def test_a_robot_bag_becomes_a_map_and_a_later_run_gets_poses_near_its_true_posi
         errors.append(math.hypot(p.x - truth[stamp][0], p.y - truth[stamp][1]))
         match = matches[stamp]
         expected = estimate_pose(list(match.ranking), list(match.ranking_scores), places, candidates=5,
-                                 position_sigma_floor=0.5, yaw_sigma_floor=0.05)
+                                 position_sigma_floor=0.5, yaw_sigma_floor=0.05, probability=match.confidence)
         assert [p.x, p.y, p.z] == pytest.approx(expected.position.tolist(), abs=1e-6)
         assert np.allclose(np.array(msg.pose.covariance), expected.covariance.ravel(), rtol=1e-4, atol=1e-6)
     assert np.median(errors) < 3.0 and np.mean(np.array(errors) < 5.0) >= 0.8, errors

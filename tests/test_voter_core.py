@@ -317,3 +317,76 @@ def test_a_damaged_map_bag_is_named_without_quoting_its_files(tmp_path):
     assert "hunter2" not in message and "db_password" not in message
     with pytest.raises(ValueError, match="is not a rosbag2 bag"):
         read_map(str(tmp_path / "nothing"))
+
+
+# ---- a confidence that means something without a calibration (issue 25) ----
+
+def scored(stamp, technique, ids, scores):
+    return BallotData(stamp, technique, "corridor/ref", np.array(ids, dtype=np.int64), np.array(scores, dtype=float),
+                      reference_count=100)
+
+
+def test_the_margin_of_one_ballot_is_its_best_gap_as_a_share_of_its_score_range():
+    from vpr_voter.voter_core import ballot_margin
+
+    assert ballot_margin([0.9, 0.8, 0.5]) == pytest.approx(0.25)
+    assert ballot_margin([-0.2, -0.3, -0.6]) == pytest.approx(0.25)  # negated distances (sad): offsets do not matter
+    assert ballot_margin([90.0, 80.0, 50.0]) == pytest.approx(0.25)  # nor scales
+    assert ballot_margin([0.7, 0.7, 0.1]) == 0.0 and ballot_margin([0.5, 0.5, 0.5]) == 0.0  # a tie at the top
+    assert ballot_margin([0.9, 0.2, 0.2]) == 1.0  # every other id alike
+    assert ballot_margin([0.9]) == 1.0  # nothing competes with it
+    assert ballot_margin([0.9, np.nan, 0.8, 0.5]) == pytest.approx(0.25)  # non-finite scores are passed over
+
+
+def test_one_technique_gets_its_ballots_margin_not_the_rules_1():
+    """Before: with one technique every rule's confidence is 1 (its winner beats every place in a ballot of one
+    voter), so min_confidence suppressed nothing."""
+    core = VoterCore(SyncConfig(voters=("hog",)), VotingSettings(rule="condorcet"))
+    [clear] = core.add(scored(5, "hog", [7, 8, 9, 3], [0.95, 0.6, 0.55, 0.5]), 0.0)
+    [close] = core.add(scored(6, "hog", [7, 8, 9, 3], [0.90, 0.89, 0.55, 0.5]), 0.0)
+    assert clear.result.confidence == 1.0 and close.result.confidence == 1.0  # the rule's own: PlaceMatch.rule_confidence
+    assert clear.confidence == pytest.approx(0.35 / 0.45) and close.confidence == pytest.approx(0.01 / 0.4)
+    assert json.loads(record_line(close))["confidence"] == pytest.approx(0.025)
+
+
+def test_two_ballots_keep_the_rules_confidence_and_one_ballot_left_by_an_abstention_gets_its_margin():
+    core = VoterCore(SyncConfig(voters=("hog", "sad")), VotingSettings(rule="plurality"))
+    core.add(scored(5, "hog", [7, 8, 9], [0.9, 0.8, 0.5]), 0.0)
+    [both] = core.add(scored(5, "sad", [9, 7, 8], [-0.1, -0.2, -0.3]), 0.0)
+    assert both.confidence == both.result.confidence == 0.5
+    core.add(scored(6, "hog", [7, 8, 9], [0.9, 0.8, 0.5]), 1.0)
+    [alone] = core.add(scored(6, "sad", [], []), 1.0)  # sad abstains
+    assert alone.result.confidence == 1.0 and alone.confidence == pytest.approx(0.25)
+
+
+def test_min_confidence_is_applied_to_the_margin_of_one_technique():
+    poses = [(3.0 * i, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0) for i in range(100)]
+    core = VoterCore(SyncConfig(voters=("hog",)), VotingSettings(rule="borda", min_confidence=0.5), poses)
+    [clear] = core.add(scored(5, "hog", [7, 8, 9, 3], [0.95, 0.6, 0.55, 0.5]), 0.0)
+    [close] = core.add(scored(6, "hog", [7, 8, 9, 3], [0.90, 0.89, 0.55, 0.5]), 0.0)
+    assert clear.pose is not None and close.pose is None and core.counts["pose_suppressed"] == 1
+
+
+def test_the_pose_covariance_grows_as_the_confidence_falls_and_comes_from_the_maps_spacing():
+    poses = [(3.0 * i, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0) for i in range(100)]
+    core = VoterCore(SyncConfig(voters=("hog", "sad")), VotingSettings(rule="plurality"), poses)
+    core.add(ballot(5, "hog", [7, 40]), 0.0)
+    [agreed] = core.add(ballot(5, "sad", [7, 41]), 0.0)  # plurality confidence 1
+    core.add(ballot(6, "hog", [7, 40]), 1.0)
+    [split] = core.add(ballot(6, "sad", [40, 7]), 1.0)  # plurality confidence 0.5, the other candidate 99 m off
+    assert agreed.confidence == 1.0 and agreed.pose.covariance[0, 0] == pytest.approx(3.0 ** 2 / 4 + 0.5 ** 2)
+    assert split.confidence == 0.5 and split.pose.covariance[0, 0] > 1.5 * agreed.pose.covariance[0, 0]
+
+
+def test_min_confidence_without_a_calibration_is_warned_about_with_how_to_get_a_probability(tmp_path):
+    from vpr_voter.calibration import Calibration, write_calibrations
+    from vpr_voter.voter_core import min_confidence_warning
+
+    warning = min_confidence_warning({**DEFAULTS, "min_confidence": 0.5})
+    assert "min_confidence 0.5" in warning and "not a probability" in warning
+    assert "vpr-evaluate" in warning and "--calibrate" in warning and "-p calibration:=FILE" in warning
+    assert min_confidence_warning(DEFAULTS) == ""  # 0: nothing is suppressed
+    path = tmp_path / "calibration.json"
+    write_calibrations(path, [Calibration("constant", ("rule_confidence",), intercept=0.9,
+                                          configuration={"rule": "condorcet", "sequence": "none"})])
+    assert min_confidence_warning({**DEFAULTS, "min_confidence": 0.5, "calibration": str(path)}) == ""

@@ -1,4 +1,5 @@
-"""The pose of a decided place, with a covariance from how far apart the top-ranked places lie.
+"""The pose of a decided place, with a covariance an EKF can weigh: from the map's place spacing around
+the place and the probability that the decision is right.
 
 Definitions (all computed by `estimate_pose`, no ROS import):
 - candidates: the first `candidates` ids of the fused ranking (best first) that have a pose in the map;
@@ -12,13 +13,28 @@ Definitions (all computed by `estimate_pose`, no ROS import):
   or when the scores are multiplied by a positive factor.
 - the pose: the top candidate's pose (the place the rule decided, the one PlaceMatch names). A weighted
   mean of two distant candidates would be a place between them that nobody voted for.
-- covariance (6 x 6, row-major, x y z roll pitch yaw as PoseWithCovarianceStamped orders it; m^2, rad^2,
-  m rad): the weighted second moment of the candidates' differences from the reported pose (positions;
-  roll, pitch, yaw differences wrapped into [-pi, pi), so headings spread on the circle), plus
-  position_sigma_floor^2 on the position diagonal and yaw_sigma_floor^2 on the angle diagonal. About
-  the reported pose rather than the candidates' mean, it is the expected squared error of the reported
-  pose if the true place were candidate i with probability weight i: agreeing neighbours give a
-  tight pose, candidates spread along the route or at two ends of the map a wide one.
+- spacing d of a place (`place_spacing`): the mean horizontal (x, y) distance from it to the two nearest
+  other posed places of the map (along a route: the places before and after it, whatever the ids' order);
+  the distance to the one other place in a map of two, 0 in a map of one.
+- p: the probability that the decision is right, PlaceMatch.confidence (the calibrated P(correct) when
+  the voter has a calibration, else the rule's or the stage's confidence), clipped to [0, 1].
+- covariance of (x, y, yaw), a mixture of two cases:
+  - right (p): the truth lies within about one spacing of the decided place, uniformly over the disc of
+    radius d: R = diag(d^2 / 4 + position_sigma_floor^2 (twice), yaw_sigma_floor^2); the floors are the
+    map poses' own errors.
+  - wrong (1 - p): the truth is anywhere plausible, at candidate i with probability weight i:
+    W = R + the weighted second moment of the candidates' (x, y, yaw) differences from the reported pose
+    (headings wrapped into [-pi, pi)); agreeing neighbours keep W near R, candidates at two ends of the
+    map make it wide.
+  - the covariance is the inverse of the mixture's expected information, (p R^-1 + (1 - p) W^-1)^-1
+    (computed as W (p W + (1 - p) R)^+ R): R when the decision is surely right, W when it is surely
+    wrong, about R / p in between when the candidates disagree, so an EKF weighs a decision in proportion
+    to its probability. Not the mixture's second moment p R + (1 - p) W: with W tens of metres wide, a
+    5 % chance of being wrong would make every right match's sigma metres wide (the EKF learns little
+    from it) and a wrong one's so wide that a Mahalanobis gate passes it.
+- z, roll, pitch are not observed: variance UNOBSERVED_VARIANCE each, uncorrelated with the rest
+  (robot_localization should not fuse them: docs/localisation.md). Order and units of the 6 x 6 matrix:
+  x y z roll pitch yaw as PoseWithCovarianceStamped holds it; m^2, rad^2, m rad.
 """
 from __future__ import annotations
 
@@ -28,6 +44,10 @@ from typing import Sequence
 import numpy as np
 
 from vpr_voter.geometry import as_poses, euler, wrap
+
+
+UNOBSERVED_VARIANCE = 1e6  # z, roll, pitch: m^2 / rad^2 that no VPR match measures
+PLANAR = (0, 1, 5)  # x, y, yaw: the axes a match observes, in the 6 x 6 covariance
 
 
 @dataclass(frozen=True, eq=False)
@@ -59,13 +79,31 @@ def candidate_weights(scores: np.ndarray, baseline: float | None = None) -> np.n
     return weights / total if total > 0 else np.full(len(scores), 1.0 / len(scores))
 
 
+def place_spacing(poses: Sequence[Sequence[float] | None]) -> np.ndarray:
+    """Per reference id, the spacing of the map around it (the module defines it); NaN for an id without a pose."""
+    from scipy.spatial import cKDTree
+
+    posed = [i for i, p in enumerate(poses) if p is not None]
+    spacing = np.full(len(poses), np.nan)
+    if len(posed) < 2:
+        spacing[posed] = 0.0
+        return spacing
+    xy = as_poses([poses[i] for i in posed])[:, :2]
+    distances, _ = cKDTree(xy).query(xy, k=min(3, len(posed)))
+    spacing[posed] = distances[:, 1:].mean(axis=1)
+    return spacing
+
+
 def estimate_pose(ids: Sequence[int] | np.ndarray, scores: Sequence[float] | np.ndarray,
                   poses: Sequence[Sequence[float] | None], candidates: int = 5,
-                  position_sigma_floor: float = 0.5, yaw_sigma_floor: float = 0.05) -> PoseEstimate | None:
+                  position_sigma_floor: float = 0.5, yaw_sigma_floor: float = 0.05, probability: float = 1.0,
+                  spacing: Sequence[float] | np.ndarray | None = None) -> PoseEstimate | None:
     """The pose of the fused ranking's best posed place and its covariance; None when no ranked id has a pose.
 
     `ids`, `scores`: the fused ranking and the rule's score of each (same length, best first).
     `poses`: per reference id, (x, y, z, qx, qy, qz, qw) or None (as `read_reference_poses` gives).
+    `probability`: p, that the decision is right. `spacing`: `place_spacing(poses)`, computed here when None
+    (pass it when estimating many poses on one map).
     """
     ids = np.asarray(ids, dtype=np.int64).reshape(-1)
     scores = np.asarray(scores, dtype=np.float64).reshape(-1)
@@ -75,6 +113,8 @@ def estimate_pose(ids: Sequence[int] | np.ndarray, scores: Sequence[float] | np.
         raise ValueError(f"candidates must be >= 1, got {candidates}")
     if position_sigma_floor < 0 or yaw_sigma_floor < 0:
         raise ValueError("the sigma floors must be >= 0")
+    if not 0.0 <= probability <= 1.0:
+        raise ValueError(f"the probability must be in [0, 1], got {probability}")
     chosen = [f for f, i in enumerate(ids) if 0 <= i < len(poses) and poses[i] is not None][:candidates]
     if not chosen:
         return None
@@ -84,10 +124,12 @@ def estimate_pose(ids: Sequence[int] | np.ndarray, scores: Sequence[float] | np.
     weights = candidate_weights(scores[chosen], float(left_out[0]) if len(left_out) else None)
     places = as_poses([poses[i] for i in chosen_ids])
     angles = euler(places[:, 3:])
-    differences = np.hstack([places[:, :3] - places[0, :3], wrap(angles - angles[0])])  # (k, 6)
-    covariance = (differences * weights[:, None]).T @ differences
-    covariance[np.diag_indices(3)] += position_sigma_floor ** 2
-    covariance[3:, 3:][np.diag_indices(3)] += yaw_sigma_floor ** 2
-    covariance = (covariance + covariance.T) / 2
+    differences = np.hstack([places[:, :2] - places[0, :2], wrap(angles[:, 2:] - angles[0, 2:])])  # (k, 3): x y yaw
+    d = float((place_spacing(poses) if spacing is None else np.asarray(spacing, dtype=np.float64))[chosen_ids[0]])
+    right = np.diag([d ** 2 / 4 + position_sigma_floor ** 2] * 2 + [yaw_sigma_floor ** 2])
+    wrong = right + (differences * weights[:, None]).T @ differences
+    planar = wrong @ np.linalg.pinv(probability * wrong + (1 - probability) * right) @ right
+    covariance = np.diag(np.full(6, UNOBSERVED_VARIANCE))
+    covariance[np.ix_(PLANAR, PLANAR)] = (planar + planar.T) / 2
     return PoseEstimate(places[0, :3].copy(), places[0, 3:].copy(), covariance, int(chosen_ids[0]),
                         tuple(int(i) for i in chosen_ids), tuple(float(w) for w in weights))

@@ -5,8 +5,11 @@ the pose.
 
 The decision of a frame is the sequence stage's winner when a stage runs, else the rule's; its
 confidence is the calibrated P(correct) when a calibration is loaded, else the stage's (or the
-rule's) own. The stage forgets the past when the stream jumps (the synchroniser resets) and on
-`reset_sequence()`.
+rule's) own, except for a frame decided by one ballot (one technique voting, the others missing or
+abstaining): there every rule's own confidence is 1 (its winner beats every place in a profile of one
+voter), so the confidence is that ballot's `ballot_margin`. None of these raw confidences is a
+probability (`min_confidence_warning`). The stage forgets the past when the stream jumps (the
+synchroniser resets) and on `reset_sequence()`.
 
 The voter node is a thin shell around `VoterCore`: it turns messages into `BallotData`, feeds
 `add`/`poll` with a steady clock, and publishes each `Outcome`. Settings change between frames
@@ -111,6 +114,27 @@ def calibration_warning(values: Mapping[str, Any], settings: VotingSettings) -> 
             "its probabilities may not hold: learn one for these settings with vpr-evaluate --calibrate")
 
 
+def min_confidence_warning(values: Mapping[str, Any]) -> str:
+    """"" unless min_confidence is set without a calibration, else the warning the voter logs once at start."""
+    if not float(values["min_confidence"]) or values["calibration"]:
+        return ""
+    return (f"min_confidence {float(values['min_confidence']):g} is set without a calibration: it thresholds the raw "
+            "confidence (the rule's, or one ballot's margin), which is not a probability; learn one with vpr-evaluate "
+            "BAGS --calibrate and start the voter with -p calibration:=FILE (OUT/calibration.json)")
+
+
+def ballot_margin(scores: Sequence[float] | np.ndarray) -> float:
+    """The confidence of a frame decided by one ballot: the gap between its two best scores as a share of its
+    score range, (s1 - s2) / (s1 - s_min) over its finite scores: 0 when its two best tie, 1 when every other
+    id scores alike (or it has one id: nothing competes with it). Free of the technique's score offset and
+    scale (cosine similarities, negated distances); it needs three scored ids to say more than "no tie"."""
+    finite = np.sort(np.asarray(scores, dtype=np.float64)[np.isfinite(scores)])[::-1]
+    if len(finite) < 2:
+        return 1.0
+    spread = finite[0] - finite[-1]
+    return float((finite[0] - finite[1]) / spread) if spread > 0 else 0.0
+
+
 def open_voting_warning(values: Mapping[str, Any]) -> str:
     """"" when `voters` names the techniques, else the warning the voter logs once at start."""
     if values["voters"]:
@@ -199,6 +223,10 @@ class VoterCore:
         self.sync = Synchroniser(config)
         self.settings = settings
         self.poses = poses if poses and any(p is not None for p in poses) else None
+        if self.poses is not None:
+            from vpr_voter.pose_estimate import place_spacing
+
+            self.spacing = place_spacing(self.poses)  # once per map: every pose's covariance reads it
         self.counts: Counter = Counter()
         self.stage: SequenceStage | None = None
         self._stream_resets = 0
@@ -251,7 +279,8 @@ class VoterCore:
             return None
         depth = s.ballot_depth or None
         ballots = [(b.ids[:depth], b.scores[:depth]) for b in decision.ballots]
-        result = vote(s.rule, ballots, weights=weights_for(decision.voters, s.weights), tie_break=s.tie_break,
+        weights = weights_for(decision.voters, s.weights)
+        result = vote(s.rule, ballots, weights=weights, tie_break=s.tie_break,
                       fallback_rule=s.fallback_rule or None)
         if result.refused_rule:
             self.counts["fallback" if result.winner >= 0 else "refused"] += 1
@@ -264,6 +293,9 @@ class VoterCore:
             self.counts["sequence_refused"] += 1
         winner = sequence.winner if sequence is not None else NO_DECISION if refused else int(result.winner)
         confidence = sequence.confidence if sequence is not None else 0.0 if refused else float(result.confidence)
+        voting = [scores for (ids, scores), w in zip(ballots, weights) if len(ids) and w > 0]
+        if sequence is None and not refused and len(voting) == 1 and winner >= 0:  # one ballot: the rule's is 1
+            confidence = ballot_margin(voting[0])
         if s.calibration is not None and winner >= 0:
             confidence = s.calibration.probability(frame_evidence(result, ballots, sequence))
             learned_k = int(s.calibration.configuration.get("k", 0))
@@ -277,7 +309,8 @@ class VoterCore:
                 from vpr_voter.pose_estimate import estimate_pose
 
                 pose = estimate_pose(ranking, scores, self.poses, candidates=s.pose_candidates,
-                                     position_sigma_floor=s.position_sigma_floor, yaw_sigma_floor=s.yaw_sigma_floor)
+                                     position_sigma_floor=s.position_sigma_floor, yaw_sigma_floor=s.yaw_sigma_floor,
+                                     probability=min(max(float(confidence), 0.0), 1.0), spacing=self.spacing)
             else:
                 self.counts["pose_suppressed"] += 1
         empty = np.zeros(0)

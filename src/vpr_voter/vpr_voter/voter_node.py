@@ -33,8 +33,8 @@ from vpr_msgs_py.node_main import NodeStartError, run_node
 from vpr_msgs_py.parameters import help_text
 from vpr_voter.latency import LatencyWindow
 from vpr_voter.sequence import warm_up as warm_up_sequence
-from vpr_voter.voter_core import (Recorder, VoterCore, calibration_warning, open_voting_warning, read_map, sync_config,
-                                  voting_settings)
+from vpr_voter.voter_core import (Recorder, VoterCore, calibration_warning, min_confidence_warning, open_voting_warning,
+                                  read_map, sync_config, voting_settings)
 from vpr_voter.voter_diagnostics import VoterDiagnostics
 from vpr_voter.voter_interface import RENAMED_PARAMETERS, VOTER_PARAMETERS
 from vpr_voter.voter_messages import place_match, pose_with_covariance
@@ -94,7 +94,8 @@ class VoterNode(ManagedNode):
         kernels = ", ".join(name for name in compiled if name.startswith("sequence"))
         self.get_logger().info(f"configured: {values['rule']} (fallback {values['fallback_rule']}"
                                f"{', ' + kernels if kernels else ''}, compiled in {sum(compiled.values()):.2f} s){posed}")
-        for warning in (calibration_warning(values, self.core.settings), open_voting_warning(values)):
+        for warning in (calibration_warning(values, self.core.settings), open_voting_warning(values),
+                        min_confidence_warning(values)):
             if warning:
                 self.get_logger().warning(warning)
         return TransitionCallbackReturn.SUCCESS
@@ -129,9 +130,11 @@ class VoterNode(ManagedNode):
             values = self.effective(self.values)
             settings = voting_settings(values)
             warm_up_sequence(settings.sequence)  # a stage switched on at run time compiles now, not on a frame
+            changed = settings.min_confidence != self.core.settings.min_confidence
             self.core.configure(sync_config(values), settings)
-            if warning := calibration_warning(values, settings):
-                self.get_logger().warning(warning)
+            for warning in (calibration_warning(values, settings), changed and min_confidence_warning(values)):
+                if warning:
+                    self.get_logger().warning(warning)
 
     # --- frames ----------------------------------------------------------------------------------
     def on_ballot(self, msg: Ballot) -> None:
