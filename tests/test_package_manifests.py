@@ -50,6 +50,7 @@ DEPENDENCIES: dict[str, Dependency] = {
     "numba": Dependency("python3-numba", "numba"),
     "google.protobuf": Dependency("python3-protobuf", "protobuf"),
     "sklearn": Dependency("python3-sklearn", "scikit-learn"),
+    "scipy": Dependency("python3-scipy", "scipy"),
     "rosbags": Dependency("python3-rosbags-pip", "rosbags"),
     "torch": Dependency(None, "torch", "optional (the cnn extra); rosdep's python3-torch has no Ubuntu 24.04 "
                                        "(Jazzy) package and python3-pytorch-pip is PyPI's multi-GB CUDA build"),

@@ -10,6 +10,7 @@
   <!-- What the package imports (tests/test_package_manifests.py checks the list) -->
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>vpr_msgs</exec_depend>
   <!-- the evaluator and the importers run the techniques in-process -->
   <exec_depend>vpr_technique_nodes</exec_depend>
@@ -25,6 +26,7 @@
   <exec_depend>python3-numba</exec_depend>
   <!-- the evaluator learns the calibrated-confidence map with it (the voter only reads the map) -->
   <exec_depend>python3-sklearn</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
   <!-- rosbags (robot bags without rosbag2) is on PyPI only: a pip key, so `rosdep install` pip-installs it -->
   <exec_depend>python3-rosbags-pip</exec_depend>
   <!-- launch/ensemble.launch.py -->
