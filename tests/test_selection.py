@@ -15,6 +15,7 @@ from vpr_voter.evaluation.metrics import correct_matches, oracle_bound
 from vpr_voter.selection import (FOLDS, SelectionError, cross_validated_weights, fold_blocks, reciprocal_ranks,
                                   VOTER_KEY, select_ensemble, standard_error, technique_weights, truth_keys,
                                   write_voter_parameters)
+from vpr_voter.sequence import SequenceSettings, sequence_batch
 from vpr_voter.voting import vote_batch
 
 REPO = Path(__file__).resolve().parent.parent
@@ -226,11 +227,12 @@ def test_select_writes_the_voters_parameters_and_a_selection_section(tmp_path):
     assert main([str(BALLOTS), "--top-k", "1,5", "--rules", "borda", "--select", "--out", str(out), "--quiet"]) == 0
     report = json.loads((out / "report.json").read_text())
     selection = report["selection"]
-    assert selection["searched"] == 255 * 5 * 2
+    assert selection["searched"] == 255 * 5 * 2 * 3  # x the stages none, path and hmm
     assert set(selection["paper_rules"]) == set(RULES)
     assert selection["learned_on"] != selection["measured_on"]
     parameters = yaml.safe_load((out / "ensemble.yaml").read_text())[VOTER_KEY]["ros__parameters"]
     assert parameters["voters"] == selection["best"]["techniques"]
+    assert parameters["sequence"] == selection["best"]["sequence"] and selection["stages"] == ["none", "path", "hmm"]
     summary = (out / "summary.md").read_text()
     assert "## Selection" in summary and "best single technique" in summary and "oracle bound" in summary
 
@@ -268,3 +270,73 @@ def test_the_written_parameters_decide_live_as_the_search_measured(tmp_path, tie
                                             table.scores[f, n], reference_count=table.reference_count), float(f))
         [outcome] = outcomes
         assert outcome.winner == expected[f], f"frame {f}"
+
+
+STAGES = (SequenceSettings(), SequenceSettings("path", 5), SequenceSettings("hmm"))
+
+
+def staged_choice_by_definition(ids, scores, truth, learn, rules, ks, stages, places, folds=FOLDS):
+    """`choice_by_definition` with the stages: each (subset, rule, K, stage) voted on its own over every
+    frame, the stage run over the whole stream, scored on the calibration frames; a stage ranks after the
+    number of techniques in the top's ties, and in simplicity after being a baseline or the subset's size."""
+    n = ids.shape[1]
+    frames = [truth[f] for f in learn]
+    keys = truth_keys(truth, learn, 1000)
+    entries = []
+    for size in range(1, n + 1):
+        for subset in itertools.combinations(range(n), size):
+            for r, rule in enumerate(rules):
+                for k in ks:
+                    result = vote_batch(rule, ids[:, list(subset), :k], scores[:, list(subset), :k])
+                    for g, stage in enumerate(stages):
+                        winners, ranking = result.winners, result.ranking
+                        if stage.enabled:
+                            staged = sequence_batch(stage, result.ranking, result.scores, places=places)
+                            winners, ranking = staged.winners, staged.ranking
+                        hits = correct_matches(winners[learn], frames)
+                        rr = round(float(reciprocal_ranks(ranking[learn], keys, 1000).sum()), 9)
+                        entries.append(dict(subset=subset, rule=rule, k=k, stage=stage, hits=hits,
+                                            key=(-int(hits.sum()), -rr, size, g, r, k)))
+    top = min(entries, key=lambda e: e["key"])
+    blocks = np.array_split(np.arange(len(learn)), folds)
+    se = np.std([top["hits"][b].mean() for b in blocks], ddof=1) / np.sqrt(folds)
+    within = [e for e in entries if e["hits"].mean() >= top["hits"].mean() - se - 1e-12]
+
+    def simplest(e):
+        size, staged = len(e["subset"]), int(e["stage"].enabled)
+        return (0, staged) + e["key"] if size in (1, n) else (1, size, staged) + e["key"]
+    return min(within, key=simplest), top, se
+
+
+@pytest.mark.parametrize("sequential", [True, False])
+def test_the_search_includes_the_sequence_stage_and_a_stage_that_clearly_wins_is_chosen(tmp_path, sequential):
+    # the true place advances one place a frame: a stage recovers what the frames alone miss; shuffled
+    # frames (no order to follow) make the stage useless, and the choice goes without one
+    ids, scores, truth = noisy_techniques(frames=80, places=80, seed=3, quality=(0.45, 0.4, 0.35, 0.3))
+    if not sequential:
+        order = np.random.default_rng(0).permutation(80)
+        ids, scores, truth = ids[order], scores[order], [truth[f] for f in order]
+    learn, held = np.arange(40), np.arange(40, 80)
+    s = select_ensemble(ids, scores, truth, TECHNIQUES, learn, held, RULES[:2], (1, 6), stages=STAGES,
+                        reference_count=80)
+    assert s.searched == 15 * 2 * 2 * 3
+    expected, top, se = staged_choice_by_definition(ids, scores, truth, learn, RULES[:2], (1, 6), STAGES, 80)
+    chosen = (tuple(TECHNIQUES[i] for i in expected["subset"]), expected["rule"], expected["k"], expected["stage"])
+    assert (s.best.techniques, s.best.rule, s.best.k, s.best.stage) == chosen
+    assert s.learn_accuracy == expected["hits"].mean() and s.noise == pytest.approx(se)
+    frame_by_frame = select_ensemble(ids, scores, truth, TECHNIQUES, learn, held, RULES[:2], (1, 6))
+    if sequential:
+        assert s.best.stage.enabled and s.learn_accuracy > frame_by_frame.learn_accuracy + 3 * s.noise
+        assert s.held_out_accuracy > frame_by_frame.held_out_accuracy
+    else:
+        assert not s.best.stage.enabled
+    path = tmp_path / "ensemble.yaml"
+    write_voter_parameters(path, s, "the first half", "the second half")
+    parameters = yaml.safe_load(path.read_text())[VOTER_KEY]["ros__parameters"]
+    assert parameters["sequence"] == s.best.stage.sequence
+    if s.best.stage.enabled:
+        assert {n: parameters[n] for n in ("sequence_length", "velocity_min", "hmm_band", "hmm_floor")} == \
+            {n: getattr(s.best.stage, n) for n in ("sequence_length", "velocity_min", "hmm_band", "hmm_floor")}
+    from vpr_voter.voter_interface import VOTER_PARAMETERS
+
+    assert set(parameters) <= {p.name for p in VOTER_PARAMETERS}

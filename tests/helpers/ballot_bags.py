@@ -22,8 +22,10 @@ def header(types, stamp_ns: int):
 
 def write_ballots(path: Path, frames: int, ids_of: Callable[[int, str], Sequence[int]] = lambda q, t: [q % 5, (q + 1) % 5],
                   scores_of: Callable[[int, str], Sequence[float]] = lambda q, t: [1.0, 0.5], truth: bool = True,
-                  techniques: Sequence[str] = ("a", "b")) -> Path:
-    """`frames` queries on the importer's stamp grid, one ballot per technique each, truth = [q % 5]."""
+                  techniques: Sequence[str] = ("a", "b"),
+                  truth_of: Callable[[int], Sequence[int] | None] = lambda q: [q % 5]) -> Path:
+    """`frames` queries on the importer's stamp grid, one ballot per technique each, truth = truth_of(q)
+    ([q % 5]; [] an off-map query, None no ground-truth message)."""
     with BagWriter(path) as bag:
         t = bag.types
         for q in range(frames):
@@ -34,8 +36,8 @@ def write_ballots(path: Path, frames: int, ids_of: Callable[[int, str], Sequence
                                                scores=np.asarray(scores_of(q, technique), np.float32),
                                                compute_time=0.0, reference_count=REFERENCES)
                 bag.write(BALLOT_TOPIC, "vpr_msgs/msg/Ballot", msg, stamp)
-            if truth:
+            if truth and truth_of(q) is not None:
                 gt = t["vpr_msgs/msg/GroundTruth"](header=header(t, stamp), query_index=q, reference_set=REFERENCE_SET,
-                                                   correct_ids=np.asarray([q % 5], np.uint32))
+                                                   correct_ids=np.asarray(truth_of(q), np.uint32))
                 bag.write(GROUND_TRUTH_TOPIC, "vpr_msgs/msg/GroundTruth", gt, stamp)
     return path

@@ -1,10 +1,14 @@
-"""A chosen ensemble: search technique subsets x rules x K (x weights) on a calibration split, and
+"""A chosen ensemble: search technique subsets x rules x K (x weights) x sequence stage on a calibration split, and
 report the choice on the held-out split beside the best single technique, the paper's rules over
 every technique, and the oracle bound; write the choice as the voter's ROS 2 parameters file.
 
 The search decides every candidate configuration with the batch API, one `vote_batch` call per
 (rule, K) over all subsets at once: a technique outside a subset casts an empty ballot (an
-abstention), which decides each frame exactly as leaving the technique out does (tested).
+abstention), which decides each frame exactly as leaving the technique out does (tested). A sequence
+stage (`stages`: `SequenceSettings`, one per stage tried; none by default) runs after the rule over
+the whole stream of every frame (causal, as live; it sees the other split's ballots, never their
+truth), each subset's stream on its own (`sequence_batch`'s resets), and is scored on the
+calibration frames like the rule's decisions.
 
 The choice, made for small calibration splits, where the configuration with the most correct
 decisions among thousands is mostly the luckiest (the winner's curse):
@@ -14,20 +18,25 @@ decisions among thousands is mostly the luckiest (the winner's curse):
    split; weighted ones are scored on each block with weights learned on the other blocks.
 2. The top configuration: the highest score; ties go to the larger sum of reciprocal ranks
    (1 / (1 + place of the first correct id among the fused ranking's first 10), 0 without one: the
-   ranking's information beyond its first id), then to fewer techniques, then to the rule listed
-   first, then to the smaller K, then to unweighted.
+   ranking's information beyond its first id), then to fewer techniques, then to no stage before a
+   stage (stages in the order given), then to the rule listed first, then to the smaller K, then to
+   unweighted.
 3. Noise: one standard error of the top configuration's score, from its accuracy on each block
    (std / sqrt(folds)). Every configuration within it of the top's score is as good as the data
    can tell (the one-standard-error rule of Breiman et al., "Classification and Regression Trees").
 4. Among those, the simplest is chosen: a baseline first, i.e. a single technique or a rule over
-   all techniques (no subset chosen: the least room to fit noise), the one with the highest score
-   (ties as in 2); else the subset with the fewest techniques, then the highest score (ties as in 2).
+   all techniques (no subset chosen: the least room to fit noise), without a sequence stage before
+   with one, then the highest score (ties as in 2); else the subset with the fewest techniques,
+   without a stage before with one, then the highest score (ties as in 2). A stage (path or hmm, with
+   the settings given, not tuned) counts as one choice more than none: it is simpler than a larger
+   subset and not as simple as no stage.
 The choice therefore never scores below the best single technique or any rule over all techniques
-on the calibration split. Weights, when searched, are each technique's top-1 accuracy on the
+(frame by frame) on the calibration split. Weights, when searched, are each technique's top-1 accuracy on the
 frames they are learned from, scaled to mean 1 (as --calibrate's).
 """
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import time
 from dataclasses import dataclass, field
@@ -38,6 +47,7 @@ import numpy as np
 
 from vpr_voter.profile import parse_tie_break
 from vpr_voter.result import NO_DECISION
+from vpr_voter.sequence import SequenceSettings, sequence_batch
 from vpr_voter.voting import vote_batch
 
 MAX_TECHNIQUES = 16  # 65,535 subsets; beyond that the search is refused
@@ -55,13 +65,18 @@ class Configuration:
     rule: str
     k: int
     weights: tuple[float, ...] = ()  # one per technique, () for unweighted
+    stage: SequenceSettings = field(default_factory=SequenceSettings)  # the sequence stage after the rule
 
     def label(self) -> str:
         w = f", weights {', '.join(f'{t}={x:.3g}' for t, x in zip(self.techniques, self.weights))}" if self.weights else ""
-        return f"{self.rule}, K = {self.k}, {'+'.join(self.techniques)}{w}"
+        return f"{self.rule}, K = {self.k}, {'+'.join(self.techniques)}{w}" + (f", + {self.stage.sequence}"
+                                                                                 if self.stage.enabled else "")
 
     def to_json(self) -> dict[str, Any]:
-        out: dict[str, Any] = {"techniques": list(self.techniques), "rule": self.rule, "k": self.k}
+        out: dict[str, Any] = {"techniques": list(self.techniques), "rule": self.rule, "k": self.k,
+                               "sequence": self.stage.sequence}
+        if self.stage.enabled:
+            out["sequence_settings"] = dataclasses.asdict(self.stage)
         if self.weights:
             out["weights"] = {t: round(w, 6) for t, w in zip(self.techniques, self.weights)}
         return out
@@ -180,10 +195,12 @@ def standard_error(per_block: np.ndarray) -> float:
 def select_ensemble(ids: np.ndarray, scores: np.ndarray, truth: Sequence[set[int]], techniques: Sequence[str],
                     learn: np.ndarray, held: np.ndarray, rules: Sequence[str], ks: Sequence[int],
                     weighted: bool = False, tie_break: str | None = None, max_size: int = 0,
-                    paper_rules: Sequence[str] = (), folds: int = FOLDS) -> Selection:
+                    paper_rules: Sequence[str] = (), folds: int = FOLDS, stages: Sequence[SequenceSettings] = (),
+                    reference_count: int = 0) -> Selection:
     """Search every subset of `techniques` (at most `max_size` of them; 0: any size) x `rules` x `ks`
-    (x weights when `weighted`) on the `learn` frames of (F, N, K) ballots, choose as the module
-    says (`folds` contiguous blocks of `learn`, in its order); measure the choice on `held`."""
+    (x weights when `weighted`) x `stages` (default: none only) on the `learn` frames of (F, N, K)
+    ballots, choose as the module says (`folds` contiguous blocks of `learn`, in its order); measure
+    the choice on `held`. `reference_count`: the places the stages run over (0: the largest id + 1)."""
     started = time.perf_counter()
     n = len(techniques)
     if n == 0 or not len(learn) or not len(held):
@@ -195,8 +212,11 @@ def select_ensemble(ids: np.ndarray, scores: np.ndarray, truth: Sequence[set[int
         raise SelectionError(f"K = {max(ks)} is beyond the ballots' {ids.shape[2]} ids")
     if folds < 1:
         raise SelectionError(f"folds must be >= 1, got {folds}")
+    stages = tuple(stages) or (SequenceSettings(),)
     learn, held = np.asarray(learn), np.asarray(held)
+    frames = len(ids)
     places = int(max(ids.max(initial=0), max((max(t) for t in truth if t), default=0))) + 1
+    stage_places = max(int(reference_count), int(ids.max(initial=0)) + 1)
     sizes = range(1, (max_size or n) + 1)
     subsets = [s for size in sizes for s in itertools.combinations(range(n), size)]
     learn_keys = truth_keys(truth, learn, places)
@@ -207,39 +227,72 @@ def select_ensemble(ids: np.ndarray, scores: np.ndarray, truth: Sequence[set[int
     weight_options: list[np.ndarray | None] = [None]
     if weighted:
         weight_options.append(cross_validated_weights(top1_learn, block))
-    scored: list[tuple] = []  # (-correct, -reciprocal ranks, size, rule index, k, weighted, subset index)
+    every_weights = [None if w is None else np.tile(technique_weights(top1_learn), (frames, 1)) for w in weight_options]
+    for w, every in zip(weight_options, every_weights):
+        if w is not None:
+            every[learn] = w  # a calibration frame keeps its cross-validated weights; the other frames all of them
+    scored: list[tuple] = []  # (-correct, -reciprocal ranks, size, stage, rule index, k, weighted, subset index)
     mask = np.zeros((len(subsets), n), bool)
     for s, subset in enumerate(subsets):
         mask[s, list(subset)] = True
+
+    ballots: dict[tuple[bool, int], tuple[np.ndarray, np.ndarray]] = {}
+
+    def subset_ballots(subset_mask: np.ndarray, k: int, on: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(S * len(on), N, k) ids and scores of the frames `on` for each subset: the others abstain."""
+        count = len(subset_mask)
+        return (np.where(subset_mask[:, None, :, None], ids[on][None, :, :, :k], NO_DECISION).reshape(-1, n, k),
+                np.broadcast_to(scores[on][None, :, :, :k], (count, len(on), n, k)).reshape(-1, n, k))
+
+    def decide(stage: SequenceSettings, rule: str, k: int, subset_mask: np.ndarray, w_index: int,
+               rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(S, len(rows)) winners and (S, len(rows), C) rankings of the subsets of `subset_mask` (S, N) on
+        `rows`: the rule's over those frames, or the stage's after the rule over every frame."""
+        on = rows if not stage.enabled else np.arange(frames)
+        count = len(subset_mask)
+        if subset_mask is mask:  # the whole search: its ballots made once per K and stream
+            if (stage.enabled, k) not in ballots:
+                ballots.clear()
+                ballots[stage.enabled, k] = subset_ballots(mask, k, on)
+            sub_ids, sub_scores = ballots[stage.enabled, k]
+        else:
+            sub_ids, sub_scores = subset_ballots(subset_mask, k, on)
+        w = (weight_options if not stage.enabled else every_weights)[w_index]
+        result = vote_batch(rule, sub_ids, sub_scores, weights=None if w is None else np.tile(w, (count, 1)),
+                            tie_break=tie_break)
+        winners, ranking = result.winners, result.ranking
+        if stage.enabled:
+            staged = sequence_batch(stage, result.ranking, result.scores, places=stage_places,
+                                    starts=np.arange(count) * frames)
+            winners = staged.winners.reshape(count, frames)[:, rows]
+            ranking = staged.ranking.reshape(count, frames, -1)[:, rows]
+            return winners, ranking
+        return winners.reshape(count, len(rows)), ranking.reshape(count, len(rows), -1)
+
     for k in ks:
-        sub_ids = np.where(mask[:, None, :, None], ids[learn][None, :, :, :k], NO_DECISION)
-        sub_ids = sub_ids.reshape(-1, n, k)
-        sub_scores = np.broadcast_to(scores[learn][None, :, :, :k], (len(subsets), len(learn), n, k)).reshape(-1, n, k)
-        for w_index, w in enumerate(weight_options):
-            weights = None if w is None else np.tile(w, (len(subsets), 1))
-            for r_index, rule in enumerate(rules):
-                result = vote_batch(rule, sub_ids, sub_scores, weights=weights, tie_break=tie_break)
-                hits = correct_of(result.winners, learn_keys, places, len(learn)).reshape(len(subsets), len(learn)).sum(axis=1)
-                rr = reciprocal_ranks(result.ranking, learn_keys, places, len(learn)).reshape(len(subsets), len(learn))
-                rr = np.round(rr.sum(axis=1), 9)
-                scored += [(-int(hits[s]), -float(rr[s]), len(subsets[s]), r_index, int(k), w_index, s)
-                           for s in range(len(subsets))]
+        for g, stage in enumerate(stages):
+            for w_index in range(len(weight_options)):
+                for r_index, rule in enumerate(rules):
+                    winners, ranking = decide(stage, rule, int(k), mask, w_index, learn)
+                    hits = correct_of(winners.reshape(-1), learn_keys, places, len(learn)).reshape(len(subsets), -1).sum(axis=1)
+                    rr = reciprocal_ranks(ranking.reshape(len(subsets) * len(learn), -1), learn_keys, places, len(learn))
+                    rr = np.round(rr.reshape(len(subsets), len(learn)).sum(axis=1), 9)
+                    scored += [(-int(hits[s]), -float(rr[s]), len(subsets[s]), g, r_index, int(k), w_index, s)
+                               for s in range(len(subsets))]
     scored.sort()
 
     def configuration(entry: tuple[int, ...]) -> Configuration:
-        _, _, _, r_index, k, w_index, s = entry
+        _, _, _, g, r_index, k, w_index, s = entry
         chosen = subsets[s]
         w = technique_weights(top1_learn) if w_index else None  # the choice's weights: from every calibration frame
         return Configuration(tuple(techniques[i] for i in chosen), rules[r_index], int(k),
-                             () if w is None else tuple(float(w[i]) for i in chosen))
+                             () if w is None else tuple(float(w[i]) for i in chosen), stages[g])
 
     def learn_hits(entry: tuple[int, ...]) -> np.ndarray:
         """(len(learn),) bool: the entry's decisions on the calibration frames are correct (as scored)."""
-        _, _, _, r_index, k, w_index, s = entry
-        subset_ids = np.where(mask[s][None, :, None], ids[learn][:, :, :k], NO_DECISION)  # as searched: abstentions
-        result = vote_batch(rules[r_index], subset_ids, scores[learn][:, :, :k], weights=weight_options[w_index],
-                            tie_break=tie_break)
-        return correct_of(result.winners, learn_keys, places)
+        _, _, _, g, r_index, k, w_index, s = entry
+        winners, _ = decide(stages[g], rules[r_index], k, mask[s][None], w_index, learn)  # as searched: abstentions
+        return correct_of(winners[0], learn_keys, places)
 
     top = scored[0]
     noise = standard_error(np.bincount(block, weights=learn_hits(top), minlength=blocks) / block_sizes)
@@ -248,16 +301,21 @@ def select_ensemble(ids: np.ndarray, scores: np.ndarray, truth: Sequence[set[int
 
     def simplest(entry: tuple) -> tuple:
         baseline = entry[2] == 1 or entry[2] == n  # a single technique, or a rule over all techniques
-        return (0,) + entry if baseline else (1, entry[2]) + entry
+        staged = int(stages[entry[3]].enabled)  # a stage: one choice more than none
+        return (0, staged) + entry if baseline else (1, entry[2], staged) + entry
     choice = min(within, key=simplest)
 
     held_keys = truth_keys(truth, held, places)
 
     def held_accuracy(config: Configuration) -> float:
         index = [list(techniques).index(t) for t in config.techniques]
-        result = vote_batch(config.rule, ids[held][:, index, :config.k], scores[held][:, index, :config.k],
+        on = held if not config.stage.enabled else np.arange(frames)
+        result = vote_batch(config.rule, ids[on][:, index, :config.k], scores[on][:, index, :config.k],
                             weights=list(config.weights) or None, tie_break=tie_break)
-        return float(correct_of(result.winners, held_keys, places).mean())
+        winners = result.winners
+        if config.stage.enabled:
+            winners = sequence_batch(config.stage, result.ranking, result.scores, places=stage_places).winners[held]
+        return float(correct_of(winners, held_keys, places).mean())
 
     best = configuration(choice)
     runners_up = [(configuration(e), -e[0] / len(learn), held_accuracy(configuration(e))) for e in scored[:10]]
@@ -286,10 +344,11 @@ VOTER_KEY = "/**/voter"  # a ROS 2 parameters file's key for a node named voter 
 def voter_parameters(selection: Selection) -> dict[str, Any]:
     """The voter's parameters for the chosen configuration, as a ROS 2 parameters file's entry for a
     node named voter in any namespace (a plain `voter` key would miss a namespaced voter, silently):
-    its rule, its voters, K as `ballot_depth`, the tie-break chain it was decided with and the weights
-    when it has them."""
+    its rule, its voters, K as `ballot_depth`, the tie-break chain it was decided with, the weights
+    when it has them, and its sequence stage (`sequence`, with every setting of a stage by its name)."""
     best = selection.best
     parameters: dict[str, Any] = {"rule": best.rule, "voters": list(best.techniques), "ballot_depth": best.k}
+    parameters.update(dataclasses.asdict(best.stage) if best.stage.enabled else {"sequence": best.stage.sequence})
     if selection.tie_break:
         parameters["tie_break"] = ",".join(selection.tie_break)
     if best.weights:

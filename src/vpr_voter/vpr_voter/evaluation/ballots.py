@@ -1,5 +1,8 @@
 """Ballots for the evaluator, as (F, N, K) arrays: read from ballots bags, or computed in-process
-by running techniques on a dataset bag's images. Ground truth from the bags' /vpr/ground_truth.
+by running techniques on a dataset bag's images. Ground truth from the bags' /vpr/ground_truth: a
+frame's correct reference ids; an empty list is an off-map query (no reference is correct: an answer
+to it is a false positive); a frame without a ground-truth message is unlabelled (left out of every
+figure, and warned of).
 `short_reads` (vpr-evaluate --allow-partial): where bags read short are recorded instead of refused
 (see `vpr_msgs_py.bags.read_messages`)."""
 from __future__ import annotations
@@ -50,9 +53,29 @@ class BallotTable:
     scores: np.ndarray  # (F, N, K) float64
     reference_set: str
     reference_count: int
-    truth: list[set[int]] | None  # per frame, or None without ground truth
+    truth: list[set[int]] | None  # per frame (empty: off-map, or unlabelled), or None without ground truth
     warnings: list[str]
     damaged_images: list[DamagedImage] = field(default_factory=list)
+    labelled: np.ndarray | None = None  # (F,) bool: the frame has a ground-truth message (None: every frame has)
+
+    def __post_init__(self) -> None:
+        if self.labelled is None:
+            self.labelled = np.full(len(self.stamps), self.truth is not None)
+
+    @property
+    def on_map(self) -> np.ndarray:
+        """(F,) bool: labelled frames with a correct reference (the positives of accuracy and recall)."""
+        return self.labelled & np.array([bool(t) for t in self.truth or [set()] * len(self.stamps)], bool)
+
+    @property
+    def off_map(self) -> np.ndarray:
+        """(F,) bool: labelled frames whose ground truth is empty (no reference is correct: negatives)."""
+        return self.labelled & ~self.on_map
+
+    def counts(self) -> dict[str, int]:
+        """Queries on the map, off it, and without ground truth (report.json `queries`)."""
+        return {"on_map": int(self.on_map.sum()), "off_map": int(self.off_map.sum()),
+                "without_ground_truth": int((~self.labelled).sum())}
 
     @property
     def k(self) -> int:
@@ -68,7 +91,7 @@ class BallotTable:
             raise EvaluationError(f"no ballots of {missing}; the bags have: {', '.join(self.techniques)}")
         index = [self.techniques.index(t) for t in techniques]
         return BallotTable(techniques, self.stamps, self.ids[:, index], self.scores[:, index], self.reference_set,
-                           self.reference_count, self.truth, self.warnings, self.damaged_images)
+                           self.reference_count, self.truth, self.warnings, self.damaged_images, self.labelled)
 
 
 def read_truth(bag: Path, short_reads: Reads = None) -> dict[int, set[int]]:
@@ -154,13 +177,21 @@ def load_ballot_bags(bags: list[Path], k_max: int, strict: bool = True, short_re
                 scores[f, n, : min(k, len(b_ids))] = b_scores[:k]
             else:
                 warnings.append(f"{frame_name(int(stamp))}: no ballot of {technique}")
-    frame_truth = None
-    if truth:
-        missing = [s for s in stamps if s not in truth]
-        if missing:
-            warnings.append(f"{len(missing)} frames have no ground truth; they count as unmatched")
-        frame_truth = [truth.get(int(s), set()) for s in stamps]
-    return BallotTable(techniques, stamps, ids, scores, reference_sets.pop(), reference_count, frame_truth, warnings)
+    frame_truth, labelled, more = labelled_truth(truth, stamps)
+    return BallotTable(techniques, stamps, ids, scores, reference_sets.pop(), reference_count, frame_truth,
+                       warnings + more, labelled=labelled)
+
+
+def labelled_truth(truth: dict[int, set[int]], stamps: np.ndarray) -> tuple[list[set[int]] | None, np.ndarray, list[str]]:
+    """Per frame: its ground truth (empty when it has none), whether it has a ground-truth message, and the
+    warning for frames without one (None and no warning when no frame has ground truth)."""
+    labelled = np.array([int(s) in truth for s in stamps], bool)
+    if not truth:
+        return None, labelled, []
+    missing = int((~labelled).sum())
+    warning = [f"{missing} frames have no ground truth message; they are left out of every figure (an empty "
+               "ground truth is an off-map query: a negative)"] if missing else []
+    return [truth.get(int(s), set()) for s in stamps], labelled, warning
 
 
 def compute_ballots(bag: Path, techniques: list[str], k_max: int, progress: bool = True, strict: bool = True,
@@ -217,8 +248,5 @@ def compute_ballots(bag: Path, techniques: list[str], k_max: int, progress: bool
     if timings is not None:
         timings.update({name: c.seconds_per_query for name, c in zip(techniques, computed)})
     scores = np.stack([c.scores for c in computed], axis=1)
-    truth_map = read_truth(bag, short_reads)
-    truth = [truth_map.get(int(s), set()) for s in stamps] if truth_map else None
-    missing = sum(int(s) not in truth_map for s in stamps) if truth_map else 0
-    warnings = [f"{missing} frames have no ground truth; they count as unmatched"] if missing else []
-    return BallotTable(techniques, stamps, ids, scores, refs_name, len(refs_images), truth, warnings, damaged)
+    truth, labelled, warnings = labelled_truth(read_truth(bag, short_reads), stamps)
+    return BallotTable(techniques, stamps, ids, scores, refs_name, len(refs_images), truth, warnings, damaged, labelled)

@@ -5,7 +5,10 @@ the batch API (the same code as the live voter), and writes the report (see `rep
 `--map MAP_BAG`: the image techniques run on a query bag's frames against this map's references; with
 poses in the map and the queries (/vpr/query/pose), the report adds localisation metrics (`localisation`).
 `--calibrate` learns per-technique weights on the even-indexed queries and reports the weighted
-and unweighted rules on the odd-indexed ones, and writes the weights file the voter accepts.
+and unweighted rules on the odd-indexed ones, and writes the weights file the voter accepts (and the
+probability calibration, see `stages`); `--calibration FILE` applies a calibration learnt on another run.
+Ground truth: an empty one is an off-map query, a negative (an answer to it is a false positive; accuracy
+and recall count the on-map queries); a frame without a ground-truth message is in no figure.
 Several bags of one dataset (the same reference set and frames) are combined: the techniques of
 ballots bags, and the --techniques they lack computed on a dataset bag's images among them
 (`--param technique.name=value` sets a technique's option; the reference descriptors come from the
@@ -44,9 +47,12 @@ WEIGHTS_COMMENT = "vpr-evaluate --calibrate: top-1 accuracy on even queries, mea
 
 
 def learn_weights(table: BallotTable, frames: np.ndarray) -> dict[str, float]:
-    """Each technique's weight: its top-1 accuracy on `frames`, scaled so the weights average 1."""
+    """Each technique's weight: its top-1 accuracy on the on-map queries of `frames`, scaled so the weights
+    average 1."""
+    frames = frames[table.on_map[frames]]
     truth = [table.truth[f] for f in frames]
-    accuracy = np.array([correct_matches(table.ids[frames, n, 0], truth).mean() for n in range(len(table.techniques))])
+    accuracy = np.array([correct_matches(table.ids[frames, n, 0], truth).mean() if len(frames) else 0.0
+                         for n in range(len(table.techniques))])
     scaled = accuracy / accuracy.mean() if accuracy.mean() > 0 else np.ones_like(accuracy)
     return {t: r(w) for t, w in zip(table.techniques, scaled)}
 
@@ -179,6 +185,7 @@ def main(argv: list[str] | None = None) -> int:
         if table.truth is None:
             print(f"vpr-evaluate: warning: {', '.join(map(str, args.bags))} carry no ground truth; "
                   "the report has no accuracy figures", file=sys.stderr)
+        calibrations = stages.check(args, table, rules, ks)  # refusals (--calibration's entries) before voting
         warm_up(rules + [fallback] * bool(fallback))  # compile the kernels (or load them from numba's cache) first
         summary, rows = evaluate(table, rules, ks, args.tie_break, progress=not args.quiet, fallback_rule=fallback)
         extra = {}
@@ -205,7 +212,7 @@ def main(argv: list[str] | None = None) -> int:
             write = lambda path: write_weights(path, weights, WEIGHTS_COMMENT)  # noqa: E731
             if weights_target.parent == out:  # inside the report: written with it, so the next run may replace it
                 writers[weights_target.name] = write
-        extra.update(stages.run(args, table, rules, ks, writers))  # --sequence, --calibrate's probabilities, --select
+        extra.update(stages.run(args, table, rules, ks, writers, rows, calibrations))  # --sequence, probabilities, --select
         out = written = write_report(out, summary, rows, extra, writers)
         if args.calibrate:
             if weights_target.parent != out:

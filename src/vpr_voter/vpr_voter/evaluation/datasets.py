@@ -149,14 +149,14 @@ def merge(ballots: BallotTable, computed: BallotTable, order: list[str]) -> Ball
     ids = np.stack([source[t][0] for t in order], axis=1)
     scores = np.stack([source[t][1] for t in order], axis=1)
     warnings = list(ballots.warnings) + list(computed.warnings)
-    truth = ballots.truth if ballots.truth is not None else computed.truth
+    truth, labelled = (ballots.truth, ballots.labelled) if ballots.truth is not None else (computed.truth, computed.labelled)
     if ballots.truth is not None and computed.truth is not None and ballots.truth != computed.truth:
         differ = sum(a != b for a, b in zip(ballots.truth, computed.truth))
         warnings.append(f"the ground truth of the ballots bags and of the dataset bag differ on {differ} frames; "
                         "the ballots bags' is used")
     return BallotTable(list(order), ballots.stamps, ids, scores, ballots.reference_set,
                        max(ballots.reference_count, computed.reference_count), truth, warnings,
-                       ballots.damaged_images + computed.damaged_images)
+                       ballots.damaged_images + computed.damaged_images, labelled)
 
 
 def load_mixed(ballots: BallotTable, image_bag: Path, techniques: list[str], compute: Any) -> BallotTable:

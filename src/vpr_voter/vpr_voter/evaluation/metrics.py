@@ -1,6 +1,8 @@
 """Metrics of place matches against ground truth: accuracy, PR curves, Recall@N, McNemar's test.
 
-A query's decision is correct when the matched reference id is one of the query's correct ids.
+A query's decision is correct when the matched reference id is one of the query's correct ids. An
+off-map query (an empty ground truth: no reference is correct) is a negative: an answer to it is a
+false positive in precision; recall and accuracy count correct answers over the on-map queries.
 McNemar's test reports the paper's Z; whether a difference is significant is decided by the exact
 binomial test when the discordant count Nsf + Nfs is below `EXACT_BELOW` (there the normal
 approximation behind Z fails: 5 vs 0 gives Z = 2.24, yet p = 0.0625), by Z from there on.
@@ -53,6 +55,27 @@ def pr_curve(confidence: np.ndarray, correct: np.ndarray, positives: int | None 
     auc = float(np.sum(np.diff(np.r_[0.0, recall]) * precision))
     full = recall[precision >= 1.0]
     return PrCurve(conf[last_of_group], precision, recall, auc, float(full.max()) if len(full) else 0.0)
+
+
+def threshold_at_precision(confidence: np.ndarray, correct: np.ndarray, precision: float,
+                           positives: int | None = None) -> tuple[float | None, float]:
+    """(threshold, recall) of the confidence threshold (decisions with confidence >= it are accepted) of
+    the largest recall (correct accepted / `positives`, default all queries) among those whose accepted
+    decisions have at least `precision`, the highest such threshold; (None, 0.0) when none has."""
+    curve = pr_curve(confidence, correct, positives)
+    ok = np.flatnonzero(curve.precision >= precision - 1e-12)
+    if not len(ok):
+        return None, 0.0
+    best = ok[np.argmax(curve.recall[ok])]  # thresholds descend: the first of the largest recall is the highest
+    return float(curve.thresholds[best]), float(curve.recall[best])
+
+
+def answered(winners: np.ndarray, confidence: np.ndarray, threshold: float | None = 0.0) -> np.ndarray:
+    """(Q,) bool: the decision is published: a winner with confidence > 0 and >= `threshold` (None, as
+    from `threshold_at_precision` when no threshold reaches the precision: nothing is published)."""
+    winners, confidence = np.asarray(winners), np.asarray(confidence, dtype=np.float64)
+    published = (winners >= 0) & (confidence > 0)
+    return published & (confidence >= threshold) if threshold is not None else np.zeros(len(winners), bool)
 
 
 def recall_at_n(rankings: np.ndarray, truth: list[set[int]], ns: tuple[int, ...] = (1, 5, 10, 20)) -> dict[int, float]:

@@ -20,7 +20,8 @@ from vpr_voter.evaluation import significance, stages
 from vpr_voter.evaluation.ballots import BallotTable, DamagedImage
 from vpr_voter.evaluation.figures import caption, write_figures
 from vpr_voter.evaluation.html import write_html
-from vpr_voter.evaluation.metrics import correct_matches, oracle_bound, pr_curve, recall_at_n
+from vpr_voter.evaluation.metrics import (answered, correct_matches, oracle_bound, pr_curve, recall_at_n,
+                                          threshold_at_precision)
 from vpr_voter.evaluation.output import cannot_write, check_output, commit, new_staging
 from vpr_voter.result import BatchResult
 from vpr_voter.rules import RULES
@@ -33,12 +34,30 @@ def r(x: float) -> float:
     return round(float(x), DIGITS)
 
 
-def pr_items(confidence: np.ndarray, hits: np.ndarray, ranking: np.ndarray, truth: list[set[int]]) -> dict[str, Any]:
-    """AUC-PR, recall at 100% precision, R@N and the PR curve of decisions with this confidence."""
-    curve = pr_curve(confidence, hits)
-    return dict(auc_pr=r(curve.auc), recall_at_100_precision=r(curve.recall_at_full_precision),
-                recall_at_n={str(n): r(v) for n, v in recall_at_n(ranking, truth).items()},
-                pr_curve={"precision": [r(x) for x in curve.precision], "recall": [r(x) for x in curve.recall]})
+def decision_figures(winners: np.ndarray, confidence: np.ndarray, ranking: np.ndarray, hits: np.ndarray,
+                     truth: Sequence[set[int]], off_map: np.ndarray) -> dict[str, Any]:
+    """The figures of decisions of labelled frames (`off_map`: those whose ground truth is empty):
+    correct, accuracy (correct over the on-map queries), AUC-PR and recall at 100% and 99% precision (an
+    answer to an off-map query is a false positive; recall over the on-map queries), R@N (on-map
+    queries), the PR curve, and `off_map`: the share of off-map queries answered (a winner with
+    confidence > 0) and answered at the threshold of 99% precision (`metrics.threshold_at_precision`)."""
+    on = ~np.asarray(off_map, bool)
+    positives, off = int(on.sum()), int((~on).sum())
+    curve = pr_curve(confidence, hits, positives)
+    threshold, recall_99 = threshold_at_precision(confidence, hits, 0.99, positives)
+    share = (lambda published: r(published[~on].mean())) if off else (lambda published: 0.0)
+    return dict(correct=int(hits.sum()), accuracy=r(hits.sum() / positives) if positives else 0.0, auc_pr=r(curve.auc),
+                recall_at_100_precision=r(curve.recall_at_full_precision), recall_at_99_precision=r(recall_99),
+                recall_at_n={str(n): r(v) for n, v in recall_at_n(ranking[on], [t for t, o in zip(truth, on) if o]).items()},
+                pr_curve={"precision": [r(x) for x in curve.precision], "recall": [r(x) for x in curve.recall]},
+                off_map={"queries": off, "answered": share(answered(winners, confidence)),
+                         "threshold_99_precision": None if threshold is None else r(threshold),
+                         "answered_at_99_precision": share(answered(winners, confidence, threshold))})
+
+
+def ground_truth_kind(table: BallotTable) -> np.ndarray:
+    """(F,) decisions.csv's `ground_truth` of each frame: on-map, off-map, or none (no ground-truth message)."""
+    return np.where(table.on_map, "on-map", np.where(table.off_map, "off-map", "none"))
 
 
 def technique_decisions(ids: np.ndarray, scores: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -66,15 +85,24 @@ def evaluate(table: BallotTable, rules: list[str], ks: list[int], tie_break: str
              ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """Summary dict and per-frame rows for each K (on the frames selected by `frames`, default all).
 
-    A frame a rule refuses (kemeny beyond its exact bound) is decided by `fallback_rule`, as the live
-    voter decides it (None: undecided); either way it is counted in the rule's `refused_frames`."""
+    The figures are those of the labelled frames among them (`decision_figures`); a frame without a
+    ground-truth message has a row, never a figure. A frame a rule refuses (kemeny beyond its exact
+    bound) is decided by `fallback_rule`, as the live voter decides it (None: undecided); either way it
+    is counted in the rule's `refused_frames`. Rows carry the sequence stage's columns empty (`ROW_FIELDS`;
+    `stages.run` fills them)."""
     from tqdm import tqdm
 
-    frames = np.arange(len(table.stamps)) if frames is None else frames
-    truth = [table.truth[f] for f in frames] if table.truth is not None else None
+    frames = np.arange(len(table.stamps)) if frames is None else np.asarray(frames)
+    has_truth = table.truth is not None
+    measured = np.flatnonzero(table.labelled[frames])  # positions in `frames` of the labelled frames
+    truth = [table.truth[f] for f in frames[measured]] if has_truth else None
+    off_map = table.off_map[frames[measured]]
+    kinds = ground_truth_kind(table)
     w = None if weights is None else np.array([weights.get(t, 1.0) for t in table.techniques])
     summary: dict[str, Any] = {"techniques": table.techniques, "rules": rules, "frames": int(len(frames)),
-                               "reference_set": table.reference_set, "has_ground_truth": truth is not None,
+                               "reference_set": table.reference_set, "has_ground_truth": has_truth,
+                               "queries": {"on_map": int(len(off_map) - off_map.sum()), "off_map": int(off_map.sum()),
+                                           "without_ground_truth": int(len(frames) - len(measured))},
                                "fallback_rule": fallback_rule or "", "by_k": {}}
     rows = []
     for k in tqdm(ks, desc="K", disable=not progress, leave=False):
@@ -88,27 +116,28 @@ def evaluate(table: BallotTable, rules: list[str], ks: list[int], tie_break: str
         for rule, result in results.items():
             item: dict[str, Any] = {"mean_confidence": r(result.confidence.mean()) if len(frames) else 0.0,
                                     "refused_frames": int(result.refused.sum())}
-            if truth is not None:
-                hits = correct_matches(result.winners, truth)
-                correct[rule] = hits
-                item.update(correct=int(hits.sum()), accuracy=r(hits.mean()),
-                            **pr_items(result.confidence, hits, result.ranking, truth))
+            hits = np.zeros(len(frames), bool)
+            if has_truth:
+                hits[measured] = correct[rule] = correct_matches(result.winners[measured], truth)
+                item.update(decision_figures(result.winners[measured], result.confidence[measured],
+                                             result.ranking[measured], correct[rule], truth, off_map))
             entry["rules"][rule] = item
+            labelled = table.labelled[frames]
             for f, frame in enumerate(frames):
-                rows.append({"frame": int(frame), "stamp_ns": int(table.stamps[frame]), "k": k, "rule": rule,
-                             "winner": int(result.winners[f]), "confidence": r(result.confidence[f]),
-                             "correct": "" if truth is None else int(correct[rule][f])})
-        top1 = ids[:, :, 0]
+                rows.append(dict(ROW_DEFAULTS, frame=int(frame), stamp_ns=int(table.stamps[frame]), k=k, rule=rule,
+                                 ground_truth=kinds[frame], winner=int(result.winners[f]), confidence=r(result.confidence[f]),
+                                 correct=int(hits[f]) if labelled[f] else ""))
+        top1 = ids[measured, :, 0]
         technique_correct: dict[str, np.ndarray] = {}
-        for n, technique in enumerate(table.techniques):
-            if truth is not None:
-                winners, confidence = technique_decisions(ids[:, n], scores[:, n])
+        if has_truth:
+            for n, technique in enumerate(table.techniques):
+                winners, confidence = technique_decisions(ids[measured, n], scores[measured, n])
                 hits = technique_correct[technique] = correct_matches(winners, truth)
-                entry["techniques"][technique] = {"correct": int(hits.sum()), "accuracy": r(hits.mean()),
-                                                  **pr_items(confidence, hits, ids[:, n], truth)}
-        if truth is not None:
-            entry["oracle"] = r(oracle_bound(top1, truth))
-            entry["oracle_correct"] = int(round(oracle_bound(top1, truth) * len(frames)))
+                entry["techniques"][technique] = decision_figures(winners, confidence, ids[measured, n], hits, truth, off_map)
+            on = ~off_map
+            on_truth = [t for t, o in zip(truth, on) if o]
+            entry["oracle"] = r(oracle_bound(top1[on], on_truth))
+            entry["oracle_correct"] = int(round(oracle_bound(top1[on], on_truth) * int(on.sum())))
             entry["mcnemar"] = significance.pairwise(correct)
             entry["ranking"] = sorted(results, key=lambda x: (-entry["rules"][x]["correct"], -entry["rules"][x]["auc_pr"], x))
             entry["best_technique"] = best_techniques(entry["techniques"])
@@ -116,6 +145,11 @@ def evaluate(table: BallotTable, rules: list[str], ks: list[int], tie_break: str
                                                                    for t in entry["best_technique"]["names"]})
         summary["by_k"][str(k)] = entry
     return summary, rows
+
+
+ROW_FIELDS = ("frame", "stamp_ns", "k", "rule", "winner", "confidence", "correct", "ground_truth", "stage", "stage_winner",
+              "stage_confidence", "stage_correct", "probability")  # new columns go last: readers index the first seven
+ROW_DEFAULTS = {"stage": "none", "stage_winner": "", "stage_confidence": "", "stage_correct": "", "probability": ""}
 
 
 def write_report(out: Path, summary: dict[str, Any], rows: list[dict[str, Any]], extra: dict[str, Any] | None = None,
@@ -130,7 +164,7 @@ def write_report(out: Path, summary: dict[str, Any], rows: list[dict[str, Any]],
         report = dict(summary, **(extra or {}))
         (staging / "report.json").write_text(json.dumps(report, sort_keys=True, indent=1) + "\n")
         with open(staging / "decisions.csv", "w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=["frame", "stamp_ns", "k", "rule", "winner", "confidence", "correct"])
+            writer = csv.DictWriter(f, fieldnames=ROW_FIELDS)
             writer.writeheader()
             writer.writerows(rows)
         figures = write_figures(staging, report) if report["has_ground_truth"] else []
@@ -154,6 +188,10 @@ def markdown(report: dict[str, Any], figures: list[str]) -> str:
              f"{report['frames']} queries, techniques: {', '.join(report['techniques'])}", ""]
     if not report["has_ground_truth"]:
         lines += ["**No ground truth in the input: accuracy, PR curves and McNemar tests are not reported.**", ""]
+    queries = report.get("queries", {})
+    if report["has_ground_truth"] and queries.get("without_ground_truth"):
+        lines += [f"{queries['without_ground_truth']} of {report['frames']} frames have no ground truth message: they "
+                  "are left out of every figure (an empty ground truth, an off-map query, is a negative).", ""]
     lines += damage_markdown(report.get("damaged_input"))
     for k, entry in report["by_k"].items():
         lines += [f"## K = {k}", ""]
@@ -165,7 +203,9 @@ def markdown(report: dict[str, Any], figures: list[str]) -> str:
                           "voter decides them." if fallback else "no decision, so not matched."), ""]
         if report["has_ground_truth"]:
             lines += metrics_table("rule", {rule: entry["rules"][rule] for rule in entry["ranking"]})
-            lines += ["", f"Best single technique: {best_sentence(entry['best_technique'], report['frames'])}; oracle "
+            lines += off_map_markdown(k, entry, queries)
+            positives = queries.get("on_map", report["frames"])
+            lines += ["", f"Best single technique: {best_sentence(entry['best_technique'], positives)}; oracle "
                       f"bound (some technique's top-1 is correct): {entry['oracle']:.3f}. Rules from best to worst: "
                       f"{' > '.join(entry['ranking'])}.", ""]
             lines += metrics_table("technique", entry["techniques"])
@@ -191,6 +231,25 @@ def markdown(report: dict[str, Any], figures: list[str]) -> str:
     lines += stages.markdown(report)
     lines += [f"![{name}]({name})" for name in figures if not any(name.endswith(f"_k{k}.png") for k in report["by_k"])]
     return "\n".join(lines) + "\n"
+
+
+def off_map_markdown(k: str, entry: Mapping[str, Any], queries: Mapping[str, int]) -> list[str]:
+    """The off-map queries' table of one K (no lines when every labelled query is on the map)."""
+    if not queries.get("off_map"):
+        return []
+    lines = ["", f"### Off-map queries, K = {k}", "",
+             f"{queries['off_map']} off-map queries (an empty ground truth: no reference is correct) beside "
+             f"{queries['on_map']} on the map: accuracy and recall are over the on-map queries, and an answer to an "
+             "off-map query is a false positive.", "",
+             "| rule | on-map accuracy | recall @ 99% precision | off-map answered | at 99% precision (threshold) |",
+             "| --- | ---: | ---: | ---: | ---: |"]
+    for rule in entry["ranking"]:
+        e = entry["rules"][rule]
+        off = e["off_map"]
+        threshold = "none reaches it" if off["threshold_99_precision"] is None else f"{off['threshold_99_precision']:.3f}"
+        lines.append(f"| {rule} | {e['accuracy']:.3f} | {e['recall_at_99_precision']:.3f} | {off['answered']:.3f} | "
+                     f"{off['answered_at_99_precision']:.3f} ({threshold}) |")
+    return lines
 
 
 def damaged_input(short_reads: Sequence[ShortRead], images: Sequence[DamagedImage]) -> dict[str, Any] | None:
