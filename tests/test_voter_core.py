@@ -327,7 +327,7 @@ def scored(stamp, technique, ids, scores):
 
 
 def test_the_margin_of_one_ballot_is_its_best_gap_as_a_share_of_its_score_range():
-    from vpr_voter.voter_core import ballot_margin
+    from vpr_voter.raw_confidence import ballot_margin
 
     assert ballot_margin([0.9, 0.8, 0.5]) == pytest.approx(0.25)
     assert ballot_margin([-0.2, -0.3, -0.6]) == pytest.approx(0.25)  # negated distances (sad): offsets do not matter

@@ -7,7 +7,7 @@ The decision of a frame is the sequence stage's winner when a stage runs, else t
 confidence is the calibrated P(correct) when a calibration is loaded, else the stage's (or the
 rule's) own, except for a frame decided by one ballot (one technique voting, the others missing or
 abstaining): there every rule's own confidence is 1 (its winner beats every place in a profile of one
-voter), so the confidence is that ballot's `ballot_margin`. None of these raw confidences is a
+voter), so the confidence is that ballot's margin (`vpr_voter.raw_confidence`). None of these raw confidences is a
 probability (`min_confidence_warning`). The stage forgets the past when the stream jumps (the
 synchroniser resets) and on `reset_sequence()`.
 
@@ -29,6 +29,7 @@ import numpy as np
 
 from vpr_msgs_py.ballot import BallotData
 from vpr_voter.calibration import Calibration, frame_evidence, load_calibration
+from vpr_voter.raw_confidence import ballot_margin
 from vpr_voter.latency import LatencyWindow
 from vpr_voter.result import NO_DECISION, VoteResult
 from vpr_voter.sequence import SequenceResult, SequenceSettings, SequenceStage
@@ -121,18 +122,6 @@ def min_confidence_warning(values: Mapping[str, Any]) -> str:
     return (f"min_confidence {float(values['min_confidence']):g} is set without a calibration: it thresholds the raw "
             "confidence (the rule's, or one ballot's margin), which is not a probability; learn one with vpr-evaluate "
             "BAGS --calibrate and start the voter with -p calibration:=FILE (OUT/calibration.json)")
-
-
-def ballot_margin(scores: Sequence[float] | np.ndarray) -> float:
-    """The confidence of a frame decided by one ballot: the gap between its two best scores as a share of its
-    score range, (s1 - s2) / (s1 - s_min) over its finite scores: 0 when its two best tie, 1 when every other
-    id scores alike (or it has one id: nothing competes with it). Free of the technique's score offset and
-    scale (cosine similarities, negated distances); it needs three scored ids to say more than "no tie"."""
-    finite = np.sort(np.asarray(scores, dtype=np.float64)[np.isfinite(scores)])[::-1]
-    if len(finite) < 2:
-        return 1.0
-    spread = finite[0] - finite[-1]
-    return float((finite[0] - finite[1]) / spread) if spread > 0 else 0.0
 
 
 def open_voting_warning(values: Mapping[str, Any]) -> str:

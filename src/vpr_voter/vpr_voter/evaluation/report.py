@@ -23,6 +23,7 @@ from vpr_voter.evaluation.html import write_html
 from vpr_voter.evaluation.metrics import (answered, correct_matches, oracle_bound, pr_curve, recall_at_n,
                                           threshold_at_precision)
 from vpr_voter.evaluation.output import cannot_write, check_output, commit, new_staging
+from vpr_voter.raw_confidence import published_confidence
 from vpr_voter.result import BatchResult
 from vpr_voter.rules import RULES
 from vpr_voter.voting import DEFAULT_FALLBACK_RULE, vote_batch
@@ -114,18 +115,19 @@ def evaluate(table: BallotTable, rules: list[str], ks: list[int], tie_break: str
             results[rule] = vote_batch(rule, ids, scores, weights=w, tie_break=tie_break, fallback_rule=fallback_rule)
         correct: dict[str, np.ndarray] = {}
         for rule, result in results.items():
-            item: dict[str, Any] = {"mean_confidence": r(result.confidence.mean()) if len(frames) else 0.0,
+            confidence = published_confidence(result.confidence, result.winners, ids, scores, w)  # as the voter's
+            item: dict[str, Any] = {"mean_confidence": r(confidence.mean()) if len(frames) else 0.0,
                                     "refused_frames": int(result.refused.sum())}
             hits = np.zeros(len(frames), bool)
             if has_truth:
                 hits[measured] = correct[rule] = correct_matches(result.winners[measured], truth)
-                item.update(decision_figures(result.winners[measured], result.confidence[measured],
+                item.update(decision_figures(result.winners[measured], confidence[measured],
                                              result.ranking[measured], correct[rule], truth, off_map))
             entry["rules"][rule] = item
             labelled = table.labelled[frames]
             for f, frame in enumerate(frames):
                 rows.append(dict(ROW_DEFAULTS, frame=int(frame), stamp_ns=int(table.stamps[frame]), k=k, rule=rule,
-                                 ground_truth=kinds[frame], winner=int(result.winners[f]), confidence=r(result.confidence[f]),
+                                 ground_truth=kinds[frame], winner=int(result.winners[f]), confidence=r(confidence[f]),
                                  correct=int(hits[f]) if labelled[f] else ""))
         top1 = ids[measured, :, 0]
         technique_correct: dict[str, np.ndarray] = {}

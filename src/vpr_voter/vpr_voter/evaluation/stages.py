@@ -28,6 +28,7 @@ from vpr_voter.calibration import (METHODS, Calibration, CalibrationError, batch
                                    load_calibration, reliability, split_frames, write_calibrations)
 from vpr_voter.evaluation.ballots import BallotTable, EvaluationError
 from vpr_voter.evaluation.metrics import correct_matches
+from vpr_voter.raw_confidence import published_confidence
 from vpr_voter.rules import PAPER_RULES
 from vpr_voter.selection import SelectionError, select_ensemble, write_voter_parameters
 from vpr_voter.sequence import SEQUENCE_STAGES, SequenceError, SequenceSettings, sequence_batch
@@ -199,10 +200,13 @@ class Decisions:
         return self._staged[rule, k, settings]
 
     def final(self, rule: str, k: int, settings: SequenceSettings) -> tuple[np.ndarray, np.ndarray]:
-        """(winners, own confidence) of the decision published: the stage's when one runs, else the rule's."""
+        """(winners, own confidence) of the decision published: the stage's when one runs, else the rule's
+        (one ballot's margin where one ballot decided the frame, as the live voter publishes it)."""
         stage = self.staged(rule, k, settings)
         result = self.voted(rule, k)
-        return (stage.winners, stage.confidence) if stage is not None else (result.winners, result.confidence)
+        if stage is not None:
+            return stage.winners, stage.confidence
+        return result.winners, published_confidence(result.confidence, result.winners, *self.table.top(k))
 
     def figures(self, winners: np.ndarray, confidence: np.ndarray, ranking: np.ndarray,
                 frames: np.ndarray | None = None) -> dict[str, Any]:
