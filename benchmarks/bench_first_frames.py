@@ -1,15 +1,21 @@
-"""README "Your own route" step 4, exactly as written, N times: does any frame get lost at the start?
+"""README "Your own route" steps 3 (once) and 4, exactly as written, N times: does any frame get lost at
+the start?
 
-Each run starts, in its own ROS domain on loopback and at once one after another, what step 4 runs
-(the bundled campus bags standing for maps/campus and queries/run2):
+Step 3 runs once (it writes the calibration step 4 loads); each run then starts, in its own ROS domain on
+loopback and at once one after another, what step 4 runs (the bundled campus bags standing for
+maps/campus and queries/run2; `vpr-technique` and `vpr-voter` are the venv's console scripts):
 
-    ros2 run vpr_technique_nodes technique --ros-args -p technique:=hog -p reference:=bags/campus/map
-    ros2 run vpr_voter voter --ros-args -p reference:=bags/campus/map -p map_frame:=map -p min_confidence:=0.5
+    vpr-evaluate bags/campus/queries --map bags/campus/map --techniques hog,sad --rules condorcet --top-k 20 \
+        --out OUT --calibrate --sequence hmm --velocity-min 1.6 --velocity-max 2.4          # step 3, once
+    vpr-technique --ros-args -r __node:=hog -p technique:=hog -p reference:=bags/campus/map -p top_k:=20
+    vpr-technique --ros-args -r __node:=sad -p technique:=sad -p reference:=bags/campus/map -p top_k:=20
+    vpr-voter --ros-args -p reference:=bags/campus/map -p map_frame:=map -p voters:=[hog,sad] -p sequence:=hmm \
+        -p velocity_min:=1.6 -p velocity_max:=2.4 -p calibration:=OUT/calibration.json -p ballot_depth:=20 \
+        -p min_confidence:=0.5
     vpr-play bags/campus/queries
 
-(`ros2 run` as ros2 does it: the executable lib/PACKAGE/EXECUTABLE under the package's ament prefix),
 waits for the player to exit and the voter to decide what is pending, and prints the voter's own
-counts from /diagnostics: decided of the bag's frames, unseen and dropped, and the technique's: frames
+counts from /diagnostics: decided of the bag's frames, unseen and dropped, and the techniques': frames
 received (a frame lost at the start is never received) and skipped (answered with an abstention: the
 technique was behind, as on a loaded machine; such a frame is dropped, not decided). A run is bounded
 by --run-timeout seconds.
@@ -32,21 +38,30 @@ from _graph import (REPO, Processes, diagnostic_values, monitor_argv, read_recor
 MAP, QUERIES = REPO / "bags/campus/map", REPO / "bags/campus/queries"
 
 
-def ros2_run(package: str, executable: str, *args: str) -> list[str]:
-    """The command `ros2 run PACKAGE EXECUTABLE ARGS` runs."""
-    from ament_index_python.packages import get_package_prefix
-
-    return [str(Path(get_package_prefix(package)) / "lib" / package / executable), *args]
+def script(name: str) -> str:
+    """The venv's console script NAME (what the README's commands call)."""
+    return str(Path(sys.executable).parent / name)
 
 
-def step_4() -> dict[str, list[str]]:
-    """README step 4's three commands, on the bundled campus bags."""
+def step_3(out: Path) -> Path:
+    """README step 3 on the bundled campus bags, once: the calibration file step 4 loads."""
+    import subprocess
+
+    subprocess.run([script("vpr-evaluate"), str(QUERIES), "--map", str(MAP), "--techniques", "hog,sad", "--rules",
+                    "condorcet", "--top-k", "20", "--out", str(out), "--calibrate", "--sequence", "hmm",
+                    "--velocity-min", "1.6", "--velocity-max", "2.4", "--quiet"], check=True)
+    return out / "calibration.json"
+
+
+def step_4(calibration: Path) -> dict[str, list[str]]:
+    """README step 4's commands, on the bundled campus bags."""
     return {
-        "technique": ros2_run("vpr_technique_nodes", "technique", "--ros-args", "-p", "technique:=hog",
-                              "-p", f"reference:={MAP}"),
-        "voter": ros2_run("vpr_voter", "voter", "--ros-args", "-p", f"reference:={MAP}", "-p", "map_frame:=map",
-                          "-p", "min_confidence:=0.5"),
-        "play": [str(Path(sys.executable).parent / "vpr-play"), str(QUERIES)],
+        **{name: [script("vpr-technique"), "--ros-args", "-r", f"__node:={name}", "-p", f"technique:={name}",
+                  "-p", f"reference:={MAP}", "-p", "top_k:=20"] for name in ("hog", "sad")},
+        "voter": [script("vpr-voter"), "--ros-args", "-p", f"reference:={MAP}", "-p", "map_frame:=map",
+                  "-p", "voters:=[hog,sad]", "-p", "sequence:=hmm", "-p", "velocity_min:=1.6", "-p", "velocity_max:=2.4",
+                  "-p", f"calibration:={calibration}", "-p", "ballot_depth:=20", "-p", "min_confidence:=0.5"],
+        "play": [script("vpr-play"), str(QUERIES)],
     }
 
 
@@ -56,7 +71,7 @@ def query_count() -> int:
     return len(read_query_frames(QUERIES))
 
 
-def one_run(number: int, logs: Path, frames: int, limit_s: float) -> tuple[str, dict[str, dict[str, str]]]:
+def one_run(number: int, logs: Path, frames: int, limit_s: float, calibration: Path) -> tuple[str, dict[str, dict[str, str]]]:
     """(how the run ended, the last /diagnostics values per status)."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(150 + (os.getpid() + number) % 80),
                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
@@ -67,7 +82,7 @@ def one_run(number: int, logs: Path, frames: int, limit_s: float) -> tuple[str, 
     deadline = time.monotonic() + limit_s
     try:
         procs.start("monitor", monitor_argv(records, diagnostics="/diagnostics"), env)  # /diagnostics only
-        for name, argv in step_4().items():
+        for name, argv in step_4(calibration).items():
             procs.start(name, argv, env)
         player = procs.procs["play"]
         while player.poll() is None and time.monotonic() < deadline:
@@ -97,16 +112,20 @@ def main() -> int:
     args = parser.parse_args()
     frames = query_count()
     logs = args.logs or Path(tempfile.mkdtemp(prefix="bench_first_frames."))
-    print(f"README step 4 on {QUERIES.relative_to(REPO)} ({frames} frames), {args.runs} runs; logs in {logs}")
+    calibration = step_3(logs / "step3")
+    print(f"README step 4 on {QUERIES.relative_to(REPO)} ({frames} frames), {args.runs} runs, with step 3's "
+          f"{calibration.relative_to(logs)}; logs in {logs}")
     complete = 0
     for number in range(1, args.runs + 1):
-        ended, statuses = one_run(number, logs, frames, args.run_timeout)
-        counters, technique = voter_counters(statuses), status_of(statuses, ": technique hog")
+        ended, statuses = one_run(number, logs, frames, args.run_timeout, calibration)
+        counters = voter_counters(statuses)
+        techniques = {name: status_of(statuses, f": technique {name}") for name in ("hog", "sad")}
         decided = int(counters.get("decided", 0))
         complete += decided == frames
         print(f"run {number:2d}: decided {decided}/{frames}, unseen {counters.get('unseen', '?')}, "
-              f"dropped {counters.get('dropped', '?')}; hog received {technique.get('received', '?')}/{frames}, "
-              f"skipped {technique.get('skipped', '?')} ({ended})", flush=True)
+              f"dropped {counters.get('dropped', '?')}; " + "; ".join(
+                  f"{name} received {t.get('received', '?')}/{frames}, skipped {t.get('skipped', '?')}"
+                  for name, t in techniques.items()) + f" ({ended})", flush=True)
     print(f"{complete} of {args.runs} runs decided every frame")
     return 0 if complete == args.runs else 1
 
