@@ -7,12 +7,12 @@ maps/campus and queries/run2; `vpr-technique` and `vpr-voter` are the venv's con
 
     vpr-evaluate bags/campus/queries --map bags/campus/map --techniques hog,sad --rules condorcet --top-k 20 \
         --out OUT --calibrate --sequence hmm --velocity-min 1.6 --velocity-max 2.4          # step 3, once
-    vpr-technique --ros-args -r __node:=hog -p technique:=hog -p reference:=bags/campus/map -p top_k:=20
-    vpr-technique --ros-args -r __node:=sad -p technique:=sad -p reference:=bags/campus/map -p top_k:=20
+    vpr-technique --ros-args -r __node:=hog -p technique:=hog -p reference:=bags/campus/map -p top_k:=20 -p image_qos:=reliable
+    vpr-technique --ros-args -r __node:=sad -p technique:=sad -p reference:=bags/campus/map -p top_k:=20 -p image_qos:=reliable
     vpr-voter --ros-args -p reference:=bags/campus/map -p map_frame:=map -p voters:=[hog,sad] -p sequence:=hmm \
         -p velocity_min:=1.6 -p velocity_max:=2.4 -p calibration:=OUT/calibration.json -p ballot_depth:=20 \
         -p min_confidence:=0.5
-    vpr-play bags/campus/queries
+    vpr-play bags/campus/queries --wait-for 2
 
 waits for the player to exit and the voter to decide what is pending, and prints the voter's own
 counts from /diagnostics: decided of the bag's frames, unseen and dropped, and the techniques': frames
@@ -57,11 +57,11 @@ def step_4(calibration: Path) -> dict[str, list[str]]:
     """README step 4's commands, on the bundled campus bags."""
     return {
         **{name: [script("vpr-technique"), "--ros-args", "-r", f"__node:={name}", "-p", f"technique:={name}",
-                  "-p", f"reference:={MAP}", "-p", "top_k:=20"] for name in ("hog", "sad")},
+                  "-p", f"reference:={MAP}", "-p", "top_k:=20", "-p", "image_qos:=reliable"] for name in ("hog", "sad")},
         "voter": [script("vpr-voter"), "--ros-args", "-p", f"reference:={MAP}", "-p", "map_frame:=map",
                   "-p", "voters:=[hog,sad]", "-p", "sequence:=hmm", "-p", "velocity_min:=1.6", "-p", "velocity_max:=2.4",
                   "-p", f"calibration:={calibration}", "-p", "ballot_depth:=20", "-p", "min_confidence:=0.5"],
-        "play": [script("vpr-play"), str(QUERIES)],
+        "play": [script("vpr-play"), str(QUERIES), "--wait-for", "2"],
     }
 
 

@@ -24,6 +24,13 @@ DUPLICATE_ID = 3  # an id listed twice
 SCORE_NOT_FINITE = 4  # a NaN or infinite score
 
 
+def has_duplicate(ids: np.ndarray) -> bool:
+    """Whether an id occurs more than once in `ids`, by numpy's sort (the voting core compiles its own
+    implementation, `vpr_voter.profile`, over ids already checked to lie in [0, 2**32))."""
+    ordered = np.sort(ids)
+    return bool((ordered[1:] == ordered[:-1]).any())
+
+
 def ballot_problem(ids: np.ndarray, scores: np.ndarray, reference_count: int) -> int:
     """The first problem of one ballot, NO_PROBLEM if none: `ids` (integers) and `scores` of the
     same length, `reference_count` the reference set's size (0: unknown)."""
@@ -40,11 +47,8 @@ def ballot_problem(ids: np.ndarray, scores: np.ndarray, reference_count: int) ->
             for earlier in range(j):
                 if ids[j] == ids[earlier]:
                     return DUPLICATE_ID
-    else:
-        ordered = np.sort(ids)
-        for j in range(1, n):
-            if ordered[j] == ordered[j - 1]:
-                return DUPLICATE_ID
+    elif has_duplicate(ids):
+        return DUPLICATE_ID
     for j in range(n):
         if not math.isfinite(scores[j]):
             return SCORE_NOT_FINITE

@@ -1,5 +1,6 @@
 """How the voting core is compiled: `kernel` (numba's `njit(cache=True)`), `inline_kernel` (a small
-helper compiled into each kernel that calls it) and `parallel_kernel` (with `prange` loops).
+helper compiled into each kernel that calls it), `parallel_kernel` (with `prange` loops) and
+`implements` (numba's `overload`: the compiled implementation of a plain Python function).
 
 Division follows numpy's error model (no ZeroDivisionError checks; the kernels never divide by 0).
 A kernel is compiled on its first call in a process, or loaded from numba's cache: in `__pycache__`
@@ -17,11 +18,11 @@ from __future__ import annotations
 import hashlib
 import os
 import sys
-import warnings
 from functools import lru_cache
 from pathlib import Path
 
 import numba
+import numba.extending
 from numba.core import caching
 
 import vpr_msgs_py.ballot
@@ -110,11 +111,8 @@ def say(line: str) -> None:
     """One line on stderr, where a node's and a tool's log lines go."""
     print(f"vpr_voter: {line}", file=sys.stderr, flush=True)
 
-# The loops over frames pick a rule's kernel by number with literal_unroll over the kernels, which
-# numba types as first-class functions, a feature it calls experimental (and warns of at each compile).
-warnings.filterwarnings("ignore", message="First-class function type feature is experimental")
-
 kernel = numba.njit(cache=True, error_model="numpy")
-inline_kernel = numba.njit(error_model="numpy", inline="always")  # compiled into each caller
+inline_kernel = numba.njit(error_model="numpy", inline="always")  # compiled into each caller (once per call)
 parallel_kernel = numba.njit(cache=True, error_model="numpy", parallel=True)
 prange = numba.prange
+implements = numba.extending.overload  # a plain Python function's compiled implementation (vpr_msgs_py has no numba)

@@ -2,12 +2,13 @@
 rule's kernel, rank the candidates by (rounded score, tie-break order).
 
 `Drivers(kernels)` compiles the loop over F frames for the given rules' kernels (rule number r is the
-r-th of them) twice: serially (the single-frame API and the single-threaded batch) and with `prange`
-over the frames (the batch API). numba copies every function a compiled function calls into it, so
-a loop over more rules costs more to compile, and each loop compiles the frame preparation and the
-ranking again: a process compiles one loop for the rules it uses together (a voter's rule and its
-fallback, the evaluator's rules), not one for every registered rule nor one per rule. Each loop is
-cached by numba under a name made of its rules' names (`loop_name`).
+r-th of them): serially (the single-frame API and the single-threaded batch), and with `prange` over
+the frames, each by the serial loop on that frame alone (the batch API). numba copies every function a
+compiled function calls into it and optimises the copy again, so a loop over more rules costs more to
+compile: a process compiles one loop for the rules it uses together (a voter's rule and its fallback,
+the evaluator's rules), not one for every registered rule nor one per rule. The frame's validation,
+preparation and ranking are compiled into the serial loop itself (`inline_kernel`), once; the parallel
+loop calls it. Each loop is cached by numba under a name made of its rules' names (`loop_name`).
 
 The loops return (ranking, ranked scores, info): ranking (F, N K) int64 candidate ids best first,
 NO_DECISION past the frame's C candidates; the rule's rounded scores beside them (NaN past C);
@@ -20,91 +21,99 @@ import types
 from typing import Callable, Mapping
 
 import numpy as np
-from numba import literal_unroll, types as nb
+from numba import types as nb
 
 from vpr_msgs_py.ballot import NO_PROBLEM
 from vpr_voter.compiled import (inline_kernel, is_cached, kernel as compile_serial, parallel_kernel as compile_parallel,
                                 prange)
-from vpr_voter.profile import frame_problem, prepare_frame, rounded
+from vpr_voter.profile import frame_problem, prepare_frame, rank, rounded
 from vpr_voter.result import NO_DECISION
 
 WINNER, CONFIDENCE, CANDIDATES, REFUSED, PROBLEM, VOTER = range(6)
 INFO = 6
-INSERTION_SORT_MAX = 64  # up to this many candidates the ranking sorts by insertion, beyond by merge sort
+CHUNK = 16  # frames per block of the parallel loop
 
 
-@inline_kernel
-def rank(key, tie):
-    """Labels best first: by key descending, equal keys in tie-break order (`tie` ascending, then
-    the label). By insertion for up to INSERTION_SORT_MAX candidates (a frame of 8 x 10 ids has
-    ~60), with the keys moved beside the labels: here that costs less than one of numba's argsorts,
-    and this order needs two; by two stable merge sorts beyond."""
-    n = len(key)
-    if n > INSERTION_SORT_MAX:
-        in_order = np.argsort(tie, kind="mergesort")
-        descending = np.empty(n)
-        for place in range(n):
-            descending[place] = -key[in_order[place]]
-        return in_order[np.argsort(descending, kind="mergesort")]
-    ranked = np.empty(n, np.int64)
-    keys = np.empty(n)
-    ties = np.empty(n)
-    for c in range(n):  # label c goes after every placed label it does not beat (all are lower labels)
-        j = c
-        while j > 0 and (key[c] > keys[j - 1] or (key[c] == keys[j - 1] and tie[c] < ties[j - 1])):
-            ranked[j], keys[j], ties[j] = ranked[j - 1], keys[j - 1], ties[j - 1]
-            j -= 1
-        ranked[j], keys[j], ties[j] = c, key[c], tie[c]
-    return ranked
+def _apply_first(rule, frame, options):
+    """Rule number `rule` of KERNEL (number 0) and the kernels of REST (numbers 1, 2, ...) on `frame`."""
+    if rule == 0:
+        return KERNEL(frame, options)  # noqa: F821 (bound by `_dispatch`)
+    return REST(rule - 1, frame, options)  # noqa: F821
 
 
-def _decide_frame(f, rule, ids, scores, lengths, weights, order, options, ranking, ranked_scores, info):
-    """Frame f of the loops' arguments (see `_decide_frames`) by KERNELS[rule]."""
-    w = weights[f if weights.shape[0] > 1 else 0]
-    info[f, WINNER] = NO_DECISION
-    problem, voter = frame_problem(ids[f], scores[f], lengths[f], w)
-    if problem != NO_PROBLEM:
-        info[f, PROBLEM] = problem
-        info[f, VOTER] = voter
-        return
-    frame, candidate_ids = prepare_frame(ids[f], scores[f], lengths[f], w, order)
-    if frame.candidates == 0:
-        return
-    score = np.empty(0)
-    confidence = 0.0
-    refused = False
-    r = 0
-    for kernel in literal_unroll(KERNELS):  # noqa: F821 (bound by `Drivers`)
-        if r == rule:
-            score, confidence, refused = kernel(frame, options)
-        r += 1
-    if refused:
-        info[f, REFUSED] = 1
-        return
-    key = np.empty(frame.candidates)
-    for c in range(frame.candidates):
-        key[c] = rounded(score[c])
-    ranked = rank(key, frame.tie)
-    for place in range(frame.candidates):
-        ranking[f, place] = candidate_ids[ranked[place]]
-        ranked_scores[f, place] = key[ranked[place]]
-    info[f, WINNER] = ranking[f, 0]
-    info[f, CONFIDENCE] = rounded(min(max(confidence, 0.0), 1.0))
-    info[f, CANDIDATES] = frame.candidates
+def _apply_last(rule, frame, options):
+    """KERNEL (the last rule) on `frame`."""
+    return KERNEL(frame, options)  # noqa: F821 (bound by `_dispatch`)
+
+
+def _dispatch(kernels: tuple[Callable, ...], name: str) -> Callable:
+    """`apply_rule(rule, frame, options)`: kernels[rule] on `frame`, as a chain of `if rule == r` compiled into the
+    caller (numba's literal_unroll over the kernels would type the whole caller once per kernel)."""
+    if len(kernels) == 1:
+        return inline_kernel(_bound(_apply_last, f"apply_rule__{name}__0", KERNEL=kernels[0]))
+    rest = _dispatch(kernels[1:], name)
+    return inline_kernel(_bound(_apply_first, f"apply_rule__{name}__{len(kernels) - 1}", KERNEL=kernels[0], REST=rest))
 
 
 def _decide_frames(rule, ids, scores, lengths, weights, order, options):
-    """F frames by rule number `rule`: (F, N, K) int64 ids and float64 scores, (F, N) ballot
-    lengths, (F, N) or (1, N) weights, the tie-break `order` (`profile.tie_break_order`), the
-    rule's options (float64)."""
+    """F frames by rule number `rule` (of the kernels `apply_rule` dispatches to): (F, N, K) int64 ids and float64
+    scores, (F, N) ballot lengths, (F, N) or (1, N) weights, the tie-break `order` (`profile.tie_break_order`), the
+    rule's options (float64). Each frame is validated, prepared, decided and ranked."""
     frames, voters, k = ids.shape
     width = max(voters * k, 1)
     ranking = np.full((frames, width), NO_DECISION, np.int64)
-    ranked_scores = np.full((frames, width), np.nan)
+    ranked_scores = np.empty((frames, width))
     info = np.zeros((frames, INFO))
-    for f in prange(frames):  # (prange's index may be unsigned: one signature for decide_frame)
-        decide_frame(np.int64(f), rule, ids, scores, lengths, weights, order, options, ranking, ranked_scores,  # noqa: F821
-                     info)
+    for f in range(frames):
+        for c in range(width):
+            ranked_scores[f, c] = np.nan
+        w = weights[f if weights.shape[0] > 1 else 0]
+        info[f, WINNER] = NO_DECISION
+        problem, voter = frame_problem(ids[f], scores[f], lengths[f], w)
+        if problem != NO_PROBLEM:
+            info[f, PROBLEM] = problem
+            info[f, VOTER] = voter
+            continue
+        frame, candidate_ids = prepare_frame(ids[f], scores[f], lengths[f], w, order)
+        if frame.candidates == 0:
+            continue
+        score, confidence, refused = apply_rule(rule, frame, options)  # noqa: F821 (bound by `Drivers`)
+        if refused:
+            info[f, REFUSED] = 1
+            continue
+        key = np.empty(frame.candidates)
+        for c in range(frame.candidates):
+            key[c] = rounded(score[c])
+        ranked = rank(key, frame.tie)
+        for place in range(frame.candidates):
+            ranking[f, place] = candidate_ids[ranked[place]]
+            ranked_scores[f, place] = key[ranked[place]]
+        info[f, WINNER] = ranking[f, 0]
+        info[f, CONFIDENCE] = rounded(min(max(confidence, 0.0), 1.0))
+        info[f, CANDIDATES] = frame.candidates
+    return ranking, ranked_scores, info
+
+
+def _decide_frames_in_parallel(rule, ids, scores, lengths, weights, order, options):
+    """`_decide_frames` over the frames in parallel: blocks of CHUNK frames, each by the serial loop
+    (`decide_frames`) on that block alone."""
+    frames, voters, k = ids.shape
+    width = max(voters * k, 1)
+    ranking = np.empty((frames, width), np.int64)
+    ranked_scores = np.empty((frames, width))
+    info = np.empty((frames, INFO))
+    for block in prange((frames + CHUNK - 1) // CHUNK):
+        low = np.int64(block) * CHUNK  # (prange's index may be unsigned: int64 slices keep the serial signature)
+        high = min(low + CHUNK, frames)
+        w = weights[low:high] if weights.shape[0] > 1 else weights
+        r, s, i = decide_frames(rule, ids[low:high], scores[low:high], lengths[low:high], w,  # noqa: F821
+                                order, options)
+        for f in range(high - low):  # (loops: a row assignment would compile numba's shape checks and their messages)
+            for c in range(width):
+                ranking[low + f, c] = r[f, c]
+                ranked_scores[low + f, c] = s[f, c]
+            for c in range(INFO):
+                info[low + f, c] = i[f, c]
     return ranking, ranked_scores, info
 
 
@@ -128,9 +137,10 @@ class Drivers:
         self.rules = tuple(kernels)
         self.numbers = {name: number for number, name in enumerate(self.rules)}
         name = loop_name(self.rules)
-        one = compile_serial(_bound(_decide_frame, f"decide_frame__{name}", KERNELS=tuple(kernels.values())))
-        self.serial = compile_serial(_bound(_decide_frames, f"decide_frames__{name}", decide_frame=one))
-        self.parallel = compile_parallel(_bound(_decide_frames, f"decide_frames_in_parallel__{name}", decide_frame=one))
+        apply_rule = _dispatch(tuple(kernels.values()), name)
+        self.serial = compile_serial(_bound(_decide_frames, f"decide_frames__{name}", apply_rule=apply_rule))
+        self.parallel = compile_parallel(_bound(_decide_frames_in_parallel, f"decide_frames_in_parallel__{name}",
+                                                decide_frames=self.serial))
 
     def cached(self, parallel: bool) -> bool:
         """Whether the loops (the parallel one too when `parallel`) load from numba's cache, not compile."""

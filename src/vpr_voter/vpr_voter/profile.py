@@ -15,9 +15,9 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
-from vpr_msgs_py.ballot import NO_PROBLEM, ballot_problem
+from vpr_msgs_py.ballot import NO_PROBLEM, ballot_problem, has_duplicate
 from vpr_msgs_py.errors import VotingInputError
-from vpr_voter.compiled import inline_kernel, kernel
+from vpr_voter.compiled import implements, inline_kernel, kernel
 
 PAD = -1
 TIE_BREAK_KEYS = ("total", "id")
@@ -30,8 +30,7 @@ BY_ID, BY_TOTAL = 0, 1  # the tie-break orders a chain comes down to (`tie_break
 WEIGHT_NAN = 11
 WEIGHT_NEGATIVE = 12  # negative or infinite
 ID_AFTER_PADDING = 13  # the batch API's id -1 pads the end of a ballot only
-
-check_ballot = kernel(ballot_problem)  # the one definition of a valid ballot, compiled
+INSERTION_SORT_MAX = 64  # up to this many labels `rank` sorts by insertion, beyond by merge sort
 
 
 class Frame(NamedTuple):
@@ -54,6 +53,76 @@ class Frame(NamedTuple):
 def rounded(x):
     """The number x rounded to SCORE_DECIMALS, bit for bit as np.round(x, SCORE_DECIMALS)."""
     return np.rint(x * SCALE) / SCALE
+
+
+@inline_kernel
+def _before(key, tie, a, b):
+    """Whether label a ranks before label b: a higher key, or an equal key and a lower tie."""
+    return key[a] > key[b] or (key[a] == key[b] and tie[a] < tie[b])
+
+
+@kernel
+def rank(key, tie):
+    """Labels 0..n-1 best first: by `key` descending, equal keys by `tie` ascending, then by label (a stable sort
+    of two float64 arrays). By insertion, with the keys moved beside the labels, for up to INSERTION_SORT_MAX labels
+    (a frame of 8 x 10 ids has ~60), by a bottom-up merge sort beyond: the core's one sort, plain loops that numba
+    compiles in a fraction of the time of its generic (recursive) sorts."""
+    n = len(key)
+    ranked = np.empty(n, np.int64)
+    if n <= INSERTION_SORT_MAX:
+        keys = np.empty(n)
+        ties = np.empty(n)
+        for c in range(n):  # label c goes after every placed label it does not beat (all are lower labels)
+            j = c
+            while j > 0 and (key[c] > keys[j - 1] or (key[c] == keys[j - 1] and tie[c] < ties[j - 1])):
+                ranked[j], keys[j], ties[j] = ranked[j - 1], keys[j - 1], ties[j - 1]
+                j -= 1
+            ranked[j], keys[j], ties[j] = c, key[c], tie[c]
+        return ranked
+    for c in range(n):
+        ranked[c] = c
+    merged = np.empty(n, np.int64)
+    width = 1
+    while width < n:  # merge the sorted runs of `width` pairwise; the left one's label first unless the right beats it
+        for low in range(0, n, 2 * width):
+            middle, high = min(low + width, n), min(low + 2 * width, n)
+            a, b = low, middle
+            for t in range(low, high):
+                if b < high and (a == middle or _before(key, tie, ranked[b], ranked[a])):
+                    merged[t] = ranked[b]
+                    b += 1
+                else:
+                    merged[t] = ranked[a]
+                    a += 1
+        ranked, merged = merged, ranked
+        width *= 2
+    return ranked
+
+
+@inline_kernel
+def ascending(values):
+    """The positions of `values` in ascending order, equal values in position order (numpy's stable argsort), for
+    values that float64 holds exactly (floats, integers below 2**53)."""
+    n = len(values)
+    key = np.empty(n)
+    for s in range(n):
+        key[s] = -values[s]
+    return rank(key, np.zeros(n))
+
+
+@implements(has_duplicate)
+def _has_duplicate(ids):
+    """`vpr_msgs_py.ballot.has_duplicate` compiled, by the core's sort (ids in [0, 2**32) are exact in float64)."""
+    def duplicated(ids):
+        order = ascending(ids)
+        for j in range(1, len(ids)):
+            if ids[order[j]] == ids[order[j - 1]]:
+                return True
+        return False
+    return duplicated
+
+
+check_ballot = inline_kernel(ballot_problem)  # the one definition of a valid ballot, compiled
 
 
 @lru_cache(maxsize=64)
@@ -98,7 +167,7 @@ def weight_problem_message(code: int, weights: np.ndarray) -> str:
     return f"weights must be finite and non-negative, got {weights.tolist()}"
 
 
-@kernel
+@inline_kernel
 def frame_problem(ids, scores, lengths, weights):
     """(problem, voter) of one frame's (N, K) ballots of `lengths`: the first bad weight (voter -1)
     or ballot (`vpr_msgs_py.ballot.ballot_problem`); (NO_PROBLEM, -1) if none."""
@@ -119,7 +188,7 @@ def padded_lengths(ids):
     """(F, N) ballot lengths of (F, N, K) ids padded with PAD, and the first (frame, voter) with an
     id after its padding ((-1, -1) if none)."""
     frames, voters, k = ids.shape
-    lengths = np.zeros((frames, voters), np.int64)
+    lengths = np.empty((frames, voters), np.int64)  # (each set below; allocations of few types compile once)
     for f in range(frames):
         for i in range(voters):
             n = 0
@@ -132,10 +201,10 @@ def padded_lengths(ids):
     return lengths, -1, -1
 
 
-@kernel
+@inline_kernel
 def relabel(values, top):
     """(label of each value, the distinct values ascending, how many) of non-negative integers at
-    most `top`: by a table over 0..top when that range is small, else by sorting."""
+    most `top` (below 2**53): by a table over 0..top when that range is small, else by sorting."""
     n = len(values)
     labels = np.empty(n, np.int64)
     distinct = np.empty(n, np.int64)
@@ -153,7 +222,7 @@ def relabel(values, top):
         for s in range(n):
             labels[s] = label_of[values[s]]
     else:
-        by_value = np.argsort(values, kind="mergesort")
+        by_value = ascending(values)
         for t in range(n):
             if count == 0 or values[by_value[t]] != distinct[count - 1]:
                 distinct[count] = values[by_value[t]]
@@ -162,17 +231,16 @@ def relabel(values, top):
     return labels, distinct[:count], count
 
 
-@kernel
+@inline_kernel
 def prepare_frame(ids, scores, lengths, weights, order):
     """(Frame, its candidates' ids ascending) of one frame: (N, K) ids and scores, valid ballots of
     `lengths`, (N,) weights, `order` BY_ID or BY_TOTAL (the tie-break chain, `tie_break_order`)."""
     voters, k = ids.shape
-    cast = np.zeros(voters, np.int64)  # ballot lengths of the voters that vote
+    cast = np.empty(voters, np.int64)  # ballot lengths of the voters that vote
     slots = 0
     for i in range(voters):
-        if weights[i] > 0:
-            cast[i] = lengths[i]
-            slots += lengths[i]
+        cast[i] = lengths[i] if weights[i] > 0 else 0
+        slots += cast[i]
     slot_ids = np.empty(slots, np.int64)
     s = 0
     top = 0
@@ -214,12 +282,14 @@ def prepare_frame(ids, scores, lengths, weights, order):
     if order == BY_TOTAL:  # the highest total first
         for c in range(candidates):
             tie[c] = -rounded(total[c])
-    frame = Frame(labels, cast, weights, scores, norm, tie, np.arange(candidates), candidates, voting_weight,
-                  total_weight, whole)
+    every = np.empty(candidates, np.int64)
+    for c in range(candidates):
+        every[c] = c
+    frame = Frame(labels, cast, weights, scores, norm, tie, every, candidates, voting_weight, total_weight, whole)
     return frame, candidate_ids
 
 
 @inline_kernel
 def in_tie_break_order(frame):
     """The labels in tie-break order: by `Frame.tie`, equal keys by label."""
-    return np.argsort(frame.tie, kind="mergesort")
+    return ascending(frame.tie)

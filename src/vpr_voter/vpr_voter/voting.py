@@ -46,7 +46,7 @@ _full_lengths: dict[tuple[int, int], np.ndarray] = {}  # (1, N) lengths K of ful
 _loops: dict[str, Drivers] = {}  # rule name -> the loops that decide it in this process
 # What compiling costs with an empty cache, for `warm_up`'s notice (benchmarks/bench_startup.py measures it):
 # the first loop of a process (the frame preparation and ranking included), each further rule, the parallel loop.
-COMPILE_S = {"first": 15.0, "rule": 3.0, "parallel": 6.0}
+COMPILE_S = {"first": 9.0, "rule": 2.0, "parallel": 7.0}
 
 
 def decide_together(rules: Iterable[str], drivers: Drivers | None = None) -> None:

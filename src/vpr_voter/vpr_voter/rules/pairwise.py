@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from vpr_voter.compiled import inline_kernel, kernel
-from vpr_voter.profile import in_tie_break_order
+from vpr_voter.profile import ascending, in_tie_break_order
 from vpr_voter.rules.counting import best, copeland_and_margin_sums, copeland_points, copeland_share, margins, support
 from vpr_voter.rules.positional import PAPER
 from vpr_voter.rules.registry import rule
@@ -45,7 +45,10 @@ def schulze(frame, options):
     score: how many candidates a ranks above."""
     m = margins(frame)
     c = frame.candidates
-    path = np.maximum(m, 0.0)  # P[a, b]: the strongest path from a to b (Floyd-Warshall, widest paths)
+    path = np.empty((c, c))  # P[a, b]: the strongest path from a to b (Floyd-Warshall, widest paths)
+    for a in range(c):
+        for b in range(c):
+            path[a, b] = max(m[a, b], 0.0)
     for k in range(c):
         for a in range(c):
             through = path[a, k]
@@ -111,9 +114,9 @@ def _reach(reaches, x, y):
 @inline_kernel
 def _strongest_first(strength, whole, voting_weight):
     """A stable argsort of the pairs' negated margins: by counting when they are whole numbers in
-    [-W, 0], else by merge sort."""
+    [-W, 0], else by the core's merge sort (`profile.ascending`)."""
     if not whole or voting_weight > 4096:
-        return np.argsort(strength, kind="mergesort")
+        return ascending(strength)
     top = int(voting_weight)
     starts = np.zeros(top + 2, np.int64)
     for s in strength:
@@ -168,7 +171,7 @@ def _condensation(m):
         for b in range(c):
             if a != b and m[a, b] >= 0:
                 out[a] += 1
-    order = np.argsort(-out, kind="mergesort")
+    order = ascending(-out)
     placed = np.zeros(c, np.bool_)
     component = np.empty(c, np.int64)
     back = 0  # edges from the candidates not yet placed up into the current run and those above
