@@ -8,7 +8,7 @@ PYTEST_ARGS ?=
 # CNN=1 installs it or fails saying why; CNN=0 leaves it out.
 CNN ?=
 
-.PHONY: bootstrap demo test bench clean
+.PHONY: bootstrap demo test test-extended test-all bench clean
 
 bootstrap:
 	@CNN='$(CNN)' tools/bootstrap
@@ -30,10 +30,17 @@ demo: bootstrap
 test: bootstrap
 	@# Compile the rule kernels once, in one process, before the tests' processes need them (numba's cache).
 	python -c "from vpr_voter.rules import RULES; from vpr_voter.voting import warm_up; warm_up(RULES)"
-	python -m pytest -n 2 --dist loadgroup $(PYTEST_ARGS)
+	python -m pytest -n 2 --dist loadgroup -m "not extended" $(PYTEST_ARGS)
 	@# The rule kernels once more as the plain Python they are written in, on fewer random profiles.
 	NUMBA_DISABLE_JIT=1 VPR_RULE_TEST_SCALE=0.2 VPR_PROFILES=150 python -m pytest -q -p no:cacheprovider \
 	  tests/test_rules.py tests/test_rules_pref_voting.py tests/test_rule_registry.py
+
+# The extended tests: a colcon build of the workspace, whole live graphs on the bundled bags, the evaluator
+# interrupted while it votes over 3,000 frames. `make test-all` (and CI) runs both sets.
+test-extended: bootstrap
+	python -m pytest -n 2 --dist loadgroup -m extended $(PYTEST_ARGS)
+
+test-all: test test-extended
 
 clean:
 	rm -rf $(VENV) build install log

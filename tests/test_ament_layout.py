@@ -90,6 +90,7 @@ def test_executable_starts_through_the_ament_index_with_ros_args(package, execut
 
 
 @pytest.mark.slow
+@pytest.mark.extended
 def test_colcon_builds_the_workspace_unchanged(tmp_path, ros_env):
     colcon = Path(sys.prefix) / "bin" / "colcon"
     if not colcon.exists():

@@ -175,6 +175,7 @@ def large_ballots(tmp_path_factory) -> Path:
 
 
 @pytest.mark.slow
+@pytest.mark.extended
 def test_ctrl_c_while_voting_says_interrupted_exits_130_and_leaves_nothing(tmp_path, large_ballots):
     out = tmp_path / "report"
     process = subprocess.Popen([sys.executable, "-m", "vpr_voter.evaluation.cli", str(large_ballots), "--rules", "all",

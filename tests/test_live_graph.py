@@ -16,7 +16,7 @@ from vpr_msgs_py.stamps import stamp_to_ns
 from vpr_voter.rules import PAPER_RULES
 from vpr_voter.voting import vote_batch
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.extended]
 TECHNIQUES = ["HybridNet", "hog", "sad"]  # sorted, as the voter orders ballots
 TECHNIQUE_STATUSES = ("/hybridnet: technique HybridNet", "/hog: technique hog", "/sad: technique sad")
 

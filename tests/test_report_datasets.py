@@ -69,6 +69,7 @@ def nordland_ballots(tmp_path_factory):
 
 
 @pytest.mark.slow
+@pytest.mark.extended
 def test_corridor_and_nordland_are_evaluated_apart_and_ranked_together(tmp_path, nordland_ballots):
     out = tmp_path / "report"
     assert evaluate_main([str(BALLOTS), str(nordland_ballots), "--top-k", "1,5", "--out", str(out), "--quiet"]) == 0

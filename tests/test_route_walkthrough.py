@@ -23,7 +23,7 @@ from vpr_voter.dataset_import import main as import_main
 from vpr_voter.evaluation.cli import main as evaluate_main
 from vpr_voter.pose_estimate import estimate_pose
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.extended]
 ROUTE = ["--images", "/camera/image/compressed", "--poses", "/odom"]
 POSE_PARAMETERS = dict(map_frame="map", min_confidence=0.0, pose_candidates=5, position_sigma_floor=0.5,
                        yaw_sigma_floor=0.05)
