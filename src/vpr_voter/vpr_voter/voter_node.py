@@ -92,12 +92,12 @@ class VoterNode(ManagedNode):
         self.configured = True
         posed = f", poses of {sum(p is not None for p in poses)} references" if poses else ""
         kernels = ", ".join(name for name in compiled if name.startswith("sequence"))
-        self.get_logger().info(f"configured: {values['rule']} (fallback {values['fallback_rule']}"
-                               f"{', ' + kernels if kernels else ''}, compiled in {sum(compiled.values()):.2f} s){posed}")
         for warning in (calibration_warning(values, self.core.settings), open_voting_warning(values),
-                        min_confidence_warning(values)):
+                        min_confidence_warning(values)):  # before "configured:", which ends the configure's lines
             if warning:
                 self.get_logger().warning(warning)
+        self.get_logger().info(f"configured: {values['rule']} (fallback {values['fallback_rule']}"
+                               f"{', ' + kernels if kernels else ''}, compiled in {sum(compiled.values()):.2f} s){posed}")
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
