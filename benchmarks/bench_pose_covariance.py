@@ -5,8 +5,11 @@ map's `place_spacing`, p = the frame's confidence) gives each query's pose, as t
 Data sets: the bundled campus bags (bags/campus: the route revisited with a sideways offset), and
 route-campus split in two (map: the even images, queries: the odd ones, each about 3 m from two map places;
 bags written to a temporary folder by `vpr-import folder`; the queries' truth is their CSV pose). p is the
-rule's raw confidence, or (`cal`) the calibrated P(correct) of a logistic calibration learnt with
-`fit_calibration` on the other data set (vpr-evaluate --calibrate's map and evidence). Correct: error <= 10 m.
+rule's raw confidence (the covariance with the default position scale 1/2), or the calibrated P(correct) of a
+logistic calibration learnt with `fit_calibration` (vpr-evaluate --calibrate's map and evidence) and its position
+scale (`fit_position_scale`, the right decisions' RMS error in spacings): `cal-run` learnt on the other half of
+the same run's queries (even -> odd and odd -> even: README step 3 learns on the posed query run), `cal-other`
+learnt on the other data set. Correct: error <= 10 m.
 Printed per data set, rule and p, against the targets of issue 25:
 - NEES: mean over correct matches of the normalised estimation error squared of the 2-D position,
   e' S^-1 e with S the x-y block of the covariance (target 1-3; 2 for a covariance that fits);
@@ -34,6 +37,7 @@ import numpy as np
 from vpr_msgs_py.dataset_bags import read_query_poses, read_reference_poses
 from vpr_voter.calibration import batch_evidence, fit_calibration
 from vpr_voter.evaluation.ballots import compute_ballots
+from vpr_voter.evaluation.localisation import PosedRun, fit_position_scale, pose_table
 from vpr_voter.importers.folder import import_folder
 from vpr_voter.pose_estimate import estimate_pose, place_spacing
 from vpr_voter.voting import vote_batch
@@ -52,13 +56,16 @@ class DataSet:
     scores: np.ndarray
     places: list
     truth: np.ndarray  # (F, 2) x, y of each query
+    posed: PosedRun  # the same poses, as the evaluator holds them
 
 
 def load(name: str, queries: Path, map_bag: Path) -> DataSet:
     table = compute_ballots(queries, ["hog", "sad"], 10, progress=False, reference=map_bag)
     poses = read_query_poses(queries)
     truth = np.array([poses[int(stamp)][:2] for stamp in table.stamps])
-    return DataSet(name, table.ids, table.scores, read_reference_poses(map_bag), truth)
+    places = read_reference_poses(map_bag)
+    posed = PosedRun(pose_table([poses[int(stamp)] for stamp in table.stamps]), pose_table(places), places, poses, map_bag)
+    return DataSet(name, table.ids, table.scores, places, truth, posed)
 
 
 def split_route(folder: Path, scratch: Path) -> tuple[Path, Path]:
@@ -82,11 +89,13 @@ def decisions(data: DataSet, rule: str):
     return result, errors, np.hypot(*errors.T) <= WRONG_M
 
 
-def figures(data: DataSet, result, errors: np.ndarray, probability: np.ndarray, min_confidence: float) -> str:
+def figures(data: DataSet, result, errors: np.ndarray, probability: np.ndarray, scale: np.ndarray,
+            min_confidence: float) -> str:
     spacing = place_spacing(data.places)
     published = probability >= min_confidence
     covariances = np.array([estimate_pose(result.frame(f).ranking, result.frame(f).scores, data.places,
-                                          probability=float(probability[f]), spacing=spacing).covariance[:2, :2]
+                                          probability=float(probability[f]), spacing=spacing,
+                                          position_scale=float(scale[f])).covariance[:2, :2]
                             for f in range(len(errors))])
     distance = np.hypot(*errors.T)
     nees = np.einsum("fi,fij,fj->f", errors, np.linalg.inv(covariances), errors)
@@ -94,7 +103,7 @@ def figures(data: DataSet, result, errors: np.ndarray, probability: np.ndarray, 
     right, wrong = published & (distance <= WRONG_M), distance > WRONG_M
     gated = wrong & published & (np.sqrt(nees) > 3)
     kept_out = f"{(gated | (wrong & ~published)).sum()} of {wrong.sum()}" if wrong.any() else "-"
-    return (f"{published.sum()} of {len(errors)} | {nees[right].mean():.2f} | {np.mean(distance[published] <= 2 * sigma[published]):.3f} | "
+    return (f"{np.unique(scale).round(3).tolist()} | {published.sum()} of {len(errors)} | {nees[right].mean():.2f} | {np.mean(distance[published] <= 2 * sigma[published]):.3f} | "
             f"{np.median(sigma[right]) / np.median(distance[right]):.2f} ({np.median(sigma[right]):.1f} / "
             f"{np.median(distance[right]):.1f}) | {f'{gated.sum()} of {(wrong & published).sum()}' if wrong.any() else '-'} | "
             f"{kept_out}")
@@ -112,19 +121,32 @@ def main() -> None:
                 load("route-campus", *split_route(args.route, Path(scratch)))]
     rules = args.rules.split(",")
     found = {(d.name, rule): decisions(d, rule) for d in sets for rule in rules}
-    print(f"hog + sad, K = 10; min_confidence {args.min_confidence:g}; p: raw = the rule's confidence, "
-          "cal = calibrated on the other data set")
-    print("| data set | rule | p | published | NEES of correct (1-3) | within 2 sigma (>= 0.90) | "
+    print(f"hog + sad, K = 10; min_confidence {args.min_confidence:g}; p: raw = the rule's confidence (scale 1/2), "
+          "cal-run = calibrated on the other half of the run's queries, cal-other = on the other data set")
+    print("| data set | rule | p | position scale | published | NEES of correct (1-3) | within 2 sigma (>= 0.90) | "
           "sigma / error of correct (<= 3) m | wrong gated at 3 (>= 80%) | wrong kept out |")
-    print("| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |")
+    print("| --- | --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |")
     for data, other in zip(sets, sets[::-1]):
         for rule in rules:
             result, errors, correct = found[data.name, rule]
+            evidence = batch_evidence(result, data.ids)
             learnt_on, _, learnt_correct = found[other.name, rule]
             calibration = fit_calibration(batch_evidence(learnt_on, other.ids), learnt_correct)
-            for label, probability in (("raw", result.confidence),
-                                       ("cal", calibration.probabilities(batch_evidence(result, data.ids)))):
-                print(f"| {data.name} | {rule} | {label} | {figures(data, result, errors, probability, args.min_confidence)} |")
+            other_scale = fit_position_scale(learnt_on.winners, learnt_correct, other.posed)
+            frames = np.arange(len(errors))
+            run_p, run_scale = np.zeros(len(errors)), np.zeros(len(errors))
+            for fold in (0, 1):  # learnt on one half of the queries, applied to the other
+                learn, held = frames % 2 == fold, frames % 2 != fold
+                fold_calibration = fit_calibration(evidence[learn], correct[learn])
+                run_p[held] = fold_calibration.probabilities(evidence[held])
+                run_scale[held] = fit_position_scale(result.winners, correct & learn, data.posed)
+            half = np.full(len(errors), 0.5)
+            for label, probability, scale in (("raw", result.confidence, half),
+                                              ("cal-run", run_p, run_scale),
+                                              ("cal-other", calibration.probabilities(evidence),
+                                               np.full(len(errors), other_scale))):
+                print(f"| {data.name} | {rule} | {label} | "
+                      f"{figures(data, result, errors, probability, scale, args.min_confidence)} |")
 
 
 if __name__ == "__main__":

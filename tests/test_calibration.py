@@ -142,6 +142,18 @@ def test_the_file_round_trips_and_picks_the_configuration(tmp_path):
         five.probability({"margin": 0.5})
 
 
+def test_a_position_scale_round_trips_and_is_no_part_of_the_configuration(tmp_path):
+    evidence, correct = synthetic(300, 4)
+    learned = fit_calibration(evidence, correct, "logistic", {"rule": "borda", "k": 5, "sequence": "none"})
+    path = tmp_path / "calibration.json"
+    write_calibrations(path, [learned, Calibration("constant", (), intercept=0.5, position_scale=0.21,
+                                                   configuration={"rule": "irv", "k": 5, "sequence": "none"})])
+    assert load_calibration(path, rule="borda").position_scale is None  # learned without poses
+    loaded = load_calibration(path, rule="irv")
+    assert loaded.position_scale == 0.21 and "position_scale" not in loaded.configuration
+    assert "position scale 0.21 spacings" in loaded.describe()
+
+
 def test_reliability_measures_by_hand():
     confidence = np.array([0.95, 0.95, 0.85, 0.15, 0.05])
     correct = np.array([True, False, True, False, False])
@@ -224,6 +236,9 @@ ISOTONIC = {"method": "isotonic", "features": ["margin"], "x": [0.0, 1.0], "y": 
     ({**LOGISTIC, "features": ["margin", "margin"], "coefficients": [1.0, 1.0]}, "a feature appears twice"),
     ({**LOGISTIC, "k": -1}, "k must be a non-negative integer"),
     ({**LOGISTIC, "k": 2.5}, "k must be a non-negative integer"),
+    ({**LOGISTIC, "position_scale": 0.0}, "position_scale must be a number in (0, 100]"),
+    ({**LOGISTIC, "position_scale": float("nan")}, "position_scale must be a number in (0, 100]"),
+    ({**LOGISTIC, "position_scale": "0.3"}, "position_scale must be a number in (0, 100]"),
 ])
 def test_a_calibration_that_would_publish_a_confidence_outside_0_1_is_refused(tmp_path, entry, problem):
     """Before: probability 7.5 or a NaN coefficient was loaded, and PlaceMatch.confidence became 7.5 or NaN."""

@@ -3,13 +3,14 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from helpers.robot_bag import campus_run
-from vpr_voter.evaluation.localisation import (decision_errors, evaluate_localisation, pose_table, summarise,
-                                               winners_from_rows)
+from vpr_voter.evaluation.localisation import (PosedRun, decision_errors, evaluate_localisation, fit_position_scale,
+                                               pose_table, summarise, winners_from_rows)
 
 
 def planar(x, y, yaw=0.0):
@@ -25,6 +26,17 @@ def test_errors_are_horizontal_distances_and_wrapped_heading_differences_of_the_
     assert position[:2].tolist() == pytest.approx([5.0, 0.0])
     assert heading[:2].tolist() == pytest.approx([0.0, 0.1])
     assert np.isnan(position[2:]).all()  # no decision; a winner without a pose
+
+
+def test_the_position_scale_is_the_rms_per_axis_error_of_right_decisions_in_spacings():
+    places = [planar(0, 0), planar(10, 0), planar(20, 0), planar(30, 0), None]  # spacings 15, 10, 10, 15
+    truth = pose_table([planar(10, 3), planar(20, 0), planar(-2, 0), planar(0, 0), planar(5, 5)])
+    posed = PosedRun(truth, pose_table(places), places, {}, Path("map"))
+    winners = np.array([1, 2, 0, 3, 4])  # errors 3, 0, 2 (right), 30 (wrong), a winner without a pose
+    correct = np.array([True, True, True, False, True])
+    expected = math.sqrt((3 ** 2 / (2 * 10 ** 2) + 0 + 2 ** 2 / (2 * 15 ** 2)) / 3)
+    assert fit_position_scale(winners, correct, posed) == pytest.approx(expected)
+    assert fit_position_scale(winners, np.array([False, False, False, False, True]), posed) is None
 
 
 def test_recalls_count_every_posed_query_and_errors_only_the_decided_ones():

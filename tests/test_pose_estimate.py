@@ -167,3 +167,14 @@ def test_a_probability_outside_0_1_is_refused():
         estimate_pose([0], [1.0], [planar(0, 0)], probability=1.5)
     with pytest.raises(ValueError, match="probability must be in"):
         estimate_pose([0], [1.0], [planar(0, 0)], probability=float("nan"))
+
+
+def test_a_calibrations_position_scale_sets_a_right_decisions_position_sigma():
+    poses = [planar(0, 0), planar(3.0, 4.0)]  # spacing 5
+    estimate = estimate_pose([1], [2.0], poses, position_sigma_floor=0.5, probability=1.0, position_scale=0.2)
+    assert np.diag(estimate.covariance)[:2].tolist() == pytest.approx([(0.2 * 5) ** 2 + 0.25] * 2)
+    default = estimate_pose([1], [2.0], poses, position_sigma_floor=0.5, probability=1.0)
+    assert np.diag(default.covariance)[:2].tolist() == pytest.approx([(0.5 * 5) ** 2 + 0.25] * 2)  # d^2 / 4
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="position scale must be a positive number"):
+            estimate_pose([1], [2.0], poses, position_scale=bad)

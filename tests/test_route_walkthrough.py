@@ -129,6 +129,7 @@ def test_a_calibration_learned_offline_on_the_query_run_gives_the_live_voter_the
     calibration = tmp_path / "learned" / "calibration.json"
     learned = load_calibration(calibration, rule="condorcet", sequence="hmm", k=k)  # the entry the voter asks for
     assert learned.configuration["techniques"] == ["hog", "sad"]
+    assert 0 < learned.position_scale < 0.5  # the later run revisits the map's places, 0.9 m aside
     frames = len(read_query_poses(query_bag))
 
     recorder = Recorder({"/vpr/pose": PoseWithCovarianceStamped, "/vpr/place_match": PlaceMatch,
@@ -143,7 +144,8 @@ def test_a_calibration_learned_offline_on_the_query_run_gives_the_live_voter_the
                                                                          recorder.get("/vpr/place_match")),
                           10, "a pose for every match at or above min_confidence")
         matches = {stamp_to_ns(m.header.stamp): m for m in recorder.get("/vpr/place_match")}
-        posed = {stamp_to_ns(m.header.stamp) for m in recorder.get("/vpr/pose")}
+        poses = {stamp_to_ns(m.header.stamp): m for m in recorder.get("/vpr/pose")}
+        posed = set(poses)
     finally:
         recorder.close()
     graph.stop_all()
@@ -161,3 +163,9 @@ def test_a_calibration_learned_offline_on_the_query_run_gives_the_live_voter_the
         assert match.confidence == pytest.approx(float(row["probability"]), abs=1e-6), row
     assert posed == {s for s, m in matches.items() if m.confidence >= min_confidence}
     assert 0 < len(posed) < frames  # the threshold was met by some frames and missed by others
+    places = read_reference_poses(map_bag)
+    for stamp, msg in poses.items():  # the covariance of a right decision: the calibration's position scale
+        match = matches[stamp]
+        expected = estimate_pose(list(match.sequence_ranking), list(match.sequence_scores), places, candidates=5,
+                                 probability=float(match.confidence), position_scale=learned.position_scale)
+        assert np.allclose(np.array(msg.pose.covariance), expected.covariance.ravel(), rtol=1e-4, atol=1e-6)

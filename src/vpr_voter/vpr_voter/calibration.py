@@ -25,6 +25,11 @@ calibration split (scikit-learn's IsotonicRegression; linear between its breakpo
 outside). A split where every decision is right (or every one wrong) gives ``constant``: the
 Laplace-smoothed rate (hits + 1) / (frames + 2). scikit-learn is needed to learn, not to load.
 
+A calibration learned on a run with poses (the map's and the queries') also carries ``position_scale``:
+the per-axis RMS position error of that run's right decisions in units of the map's place spacing
+(`evaluation.localisation.fit_position_scale`); the voter's pose covariance of a right decision uses it
+(`pose_estimate`). Without it, the covariance assumes the default scale.
+
 The file is JSON: {"format": FORMAT, "calibrations": [entry, ...]}, one entry per configuration
 learned (rule, K, sequence stage), each with its map's numbers; `load_calibration` picks one.
 """
@@ -47,6 +52,7 @@ FEATURES: tuple[str, ...] = ("rule_confidence", "margin", "agreement", "sequence
 METHODS: tuple[str, ...] = ("logistic", "isotonic")
 ECE_BINS = 10
 LOST_SETTINGS = ("hmm_lost", "hmm_return", "hmm_lost_emission")  # the hmm's lost state (compared by `differences`)
+MAX_POSITION_SCALE = 100.0  # spacings: a larger scale is not a right decision's error
 
 Ballots = Sequence[tuple[Sequence[int], Sequence[float]]]
 
@@ -131,6 +137,7 @@ class Calibration:
     x: tuple[float, ...] = ()  # isotonic: breakpoints of features[0], ascending
     y: tuple[float, ...] = ()  # isotonic: the probability at each breakpoint
     configuration: Mapping[str, Any] = field(default_factory=dict)  # rule, k, sequence, techniques, ...
+    position_scale: float | None = None  # a right decision's position error in spacings (the module's definition)
 
     def probabilities(self, evidence: np.ndarray) -> np.ndarray:
         """(F,) P(correct) of (F, len(FEATURES)) evidence (columns in `FEATURES` order)."""
@@ -163,6 +170,8 @@ class Calibration:
             out.update(x=list(self.x), y=list(self.y))
         else:
             out.update(probability=self.intercept)
+        if self.position_scale is not None:
+            out["position_scale"] = self.position_scale
         return out
 
     @classmethod
@@ -194,27 +203,33 @@ class Calibration:
         k = entry.get("k", 0)
         if not isinstance(k, int) or isinstance(k, bool) or k < 0:
             raise fail("k must be a non-negative integer")
-        known = {"method", "features", "coefficients", "intercept", "x", "y", "probability"}
+        known = {"method", "features", "coefficients", "intercept", "x", "y", "probability", "position_scale"}
         configuration = {key: v for key, v in entry.items() if key not in known}
         features = tuple(features)
+        scale = entry.get("position_scale")
+        if scale is not None and not (_is_number(scale, 0.0, MAX_POSITION_SCALE) and scale > 0):
+            raise fail(f"position_scale must be a number in (0, {MAX_POSITION_SCALE:g}]")
+        scale = None if scale is None else float(scale)
         if method == "logistic":
             coefficients = numbers("coefficients")
             if len(coefficients) != len(features):
                 raise fail(f"{len(coefficients)} coefficients for {len(features)} features")
             if not _is_number(entry.get("intercept")):
                 raise fail("intercept must be a finite number")
-            return cls(method, features, coefficients, float(entry["intercept"]), configuration=configuration)
+            return cls(method, features, coefficients, float(entry["intercept"]), configuration=configuration,
+                       position_scale=scale)
         if method == "isotonic":
             x, y = numbers("x"), numbers("y", 0.0, 1.0)
             if len(features) != 1 or not x or len(x) != len(y) or any(b < a for a, b in zip(x, x[1:])):
                 raise fail("an isotonic map needs one feature and ascending x of y's length")
             if any(b < a for a, b in zip(y, y[1:])):
                 raise fail("y must be non-decreasing (an isotonic map)")
-            return cls(method, features, x=x, y=y, configuration=configuration)
+            return cls(method, features, x=x, y=y, configuration=configuration, position_scale=scale)
         if method == "constant":
             if not _is_number(entry.get("probability"), 0.0, 1.0):
                 raise fail("probability must be a number in [0, 1]")
-            return cls(method, features, intercept=float(entry["probability"]), configuration=configuration)
+            return cls(method, features, intercept=float(entry["probability"]), configuration=configuration,
+                       position_scale=scale)
         raise fail(f"unknown method; known: {', '.join(METHODS)}, constant")
 
     def differences(self, sequence_settings: Mapping[str, Any] | None = None,
@@ -243,6 +258,8 @@ class Calibration:
         """One line: the configuration and the map."""
         c = self.configuration
         head = f"{c.get('rule', '?')}, K = {c.get('k', '?')}, sequence {c.get('sequence', 'none')}"
+        if self.position_scale is not None:
+            head += f", position scale {self.position_scale:.3g} spacings"
         if self.method == "logistic":
             terms = " + ".join(f"{w:.3g} {f}" for w, f in zip(self.coefficients, self.features))
             return f"{head}: logistic, z = {self.intercept:.3g} + {terms}"

@@ -19,9 +19,11 @@ Definitions (all computed by `estimate_pose`, no ROS import):
 - p: the probability that the decision is right, PlaceMatch.confidence (the calibrated P(correct) when
   the voter has a calibration, else the rule's or the stage's confidence), clipped to [0, 1].
 - covariance of (x, y, yaw), a mixture of two cases:
-  - right (p): the truth lies within about one spacing of the decided place, uniformly over the disc of
-    radius d: R = diag(d^2 / 4 + position_sigma_floor^2 (twice), yaw_sigma_floor^2); the floors are the
-    map poses' own errors.
+  - right (p): the truth lies within about one spacing of the decided place, per axis with an RMS error
+    of s d: R = diag(s^2 d^2 + position_sigma_floor^2 (twice), yaw_sigma_floor^2); the floors are the map
+    poses' own errors. s, the position scale, is the calibration's (`calibration.Calibration.
+    position_scale`, learned from the right decisions of a run with poses), else DEFAULT_POSITION_SCALE,
+    1/2: the truth uniform over the disc of radius d.
   - wrong (1 - p): the truth is anywhere plausible, at candidate i with probability weight i:
     W = R + the weighted second moment of the candidates' (x, y, yaw) differences from the reported pose
     (headings wrapped into [-pi, pi)); agreeing neighbours keep W near R, candidates at two ends of the
@@ -47,6 +49,7 @@ from vpr_voter.geometry import as_poses, euler, wrap
 
 
 UNOBSERVED_VARIANCE = 1e6  # z, roll, pitch: m^2 / rad^2 that no VPR match measures
+DEFAULT_POSITION_SCALE = 0.5  # s without a calibration: a uniform disc of radius d has per-axis variance d^2 / 4
 PLANAR = (0, 1, 5)  # x, y, yaw: the axes a match observes, in the 6 x 6 covariance
 
 
@@ -97,13 +100,14 @@ def place_spacing(poses: Sequence[Sequence[float] | None]) -> np.ndarray:
 def estimate_pose(ids: Sequence[int] | np.ndarray, scores: Sequence[float] | np.ndarray,
                   poses: Sequence[Sequence[float] | None], candidates: int = 5,
                   position_sigma_floor: float = 0.5, yaw_sigma_floor: float = 0.05, probability: float = 1.0,
-                  spacing: Sequence[float] | np.ndarray | None = None) -> PoseEstimate | None:
+                  spacing: Sequence[float] | np.ndarray | None = None,
+                  position_scale: float = DEFAULT_POSITION_SCALE) -> PoseEstimate | None:
     """The pose of the fused ranking's best posed place and its covariance; None when no ranked id has a pose.
 
     `ids`, `scores`: the fused ranking and the rule's score of each (same length, best first).
     `poses`: per reference id, (x, y, z, qx, qy, qz, qw) or None (as `read_reference_poses` gives).
     `probability`: p, that the decision is right. `spacing`: `place_spacing(poses)`, computed here when None
-    (pass it when estimating many poses on one map).
+    (pass it when estimating many poses on one map). `position_scale`: s of the module's definition.
     """
     ids = np.asarray(ids, dtype=np.int64).reshape(-1)
     scores = np.asarray(scores, dtype=np.float64).reshape(-1)
@@ -113,6 +117,8 @@ def estimate_pose(ids: Sequence[int] | np.ndarray, scores: Sequence[float] | np.
         raise ValueError(f"candidates must be >= 1, got {candidates}")
     if position_sigma_floor < 0 or yaw_sigma_floor < 0:
         raise ValueError("the sigma floors must be >= 0")
+    if not (np.isfinite(position_scale) and position_scale > 0):
+        raise ValueError(f"the position scale must be a positive number, got {position_scale}")
     if not 0.0 <= probability <= 1.0:
         raise ValueError(f"the probability must be in [0, 1], got {probability}")
     chosen = [f for f, i in enumerate(ids) if 0 <= i < len(poses) and poses[i] is not None][:candidates]
@@ -126,7 +132,7 @@ def estimate_pose(ids: Sequence[int] | np.ndarray, scores: Sequence[float] | np.
     angles = euler(places[:, 3:])
     differences = np.hstack([places[:, :2] - places[0, :2], wrap(angles[:, 2:] - angles[0, 2:])])  # (k, 3): x y yaw
     d = float((place_spacing(poses) if spacing is None else np.asarray(spacing, dtype=np.float64))[chosen_ids[0]])
-    right = np.diag([d ** 2 / 4 + position_sigma_floor ** 2] * 2 + [yaw_sigma_floor ** 2])
+    right = np.diag([(position_scale * d) ** 2 + position_sigma_floor ** 2] * 2 + [yaw_sigma_floor ** 2])
     wrong = right + (differences * weights[:, None]).T @ differences
     planar = wrong @ np.linalg.pinv(probability * wrong + (1 - probability) * right) @ right
     covariance = np.diag(np.full(6, UNOBSERVED_VARIANCE))

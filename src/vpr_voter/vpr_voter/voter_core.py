@@ -221,6 +221,14 @@ class VoterCore:
         self._stream_resets = 0
         self.sequence_seconds = LatencyWindow()
 
+    @property
+    def position_scale(self) -> float:
+        """The pose covariance's position scale: the calibration's when it has one (`pose_estimate`)."""
+        from vpr_voter.pose_estimate import DEFAULT_POSITION_SCALE
+
+        calibration = self.settings.calibration
+        return calibration.position_scale if calibration is not None and calibration.position_scale else DEFAULT_POSITION_SCALE
+
     def configure(self, config: SyncConfig, settings: VotingSettings) -> None:
         self.sync.configure(config)
         if settings.sequence != self.settings.sequence:
@@ -299,7 +307,8 @@ class VoterCore:
 
                 pose = estimate_pose(ranking, scores, self.poses, candidates=s.pose_candidates,
                                      position_sigma_floor=s.position_sigma_floor, yaw_sigma_floor=s.yaw_sigma_floor,
-                                     probability=min(max(float(confidence), 0.0), 1.0), spacing=self.spacing)
+                                     probability=min(max(float(confidence), 0.0), 1.0), spacing=self.spacing,
+                                     position_scale=self.position_scale)
             else:
                 self.counts["pose_suppressed"] += 1
         empty = np.zeros(0)

@@ -189,7 +189,8 @@ def main(argv: list[str] | None = None) -> int:
         warm_up(rules + [fallback] * bool(fallback))  # compile the kernels (or load them from numba's cache) first
         summary, rows = evaluate(table, rules, ks, args.tie_break, progress=not args.quiet, fallback_rule=fallback)
         extra = {}
-        located = localisation.for_report(args.bags, args.map, table, rows, ks, short_reads)
+        posed = localisation.posed_run(args.bags, args.map, table, short_reads)
+        located = localisation.for_report(posed, table, rows, ks)
         if located is not None:
             extra["localisation"] = located
         damage = report_damage(table, short_reads)
@@ -212,7 +213,7 @@ def main(argv: list[str] | None = None) -> int:
             write = lambda path: write_weights(path, weights, WEIGHTS_COMMENT)  # noqa: E731
             if weights_target.parent == out:  # inside the report: written with it, so the next run may replace it
                 writers[weights_target.name] = write
-        extra.update(stages.run(args, table, rules, ks, writers, rows, calibrations))  # --sequence, probabilities, --select
+        extra.update(stages.run(args, table, rules, ks, writers, rows, calibrations, posed))  # --sequence, probabilities, --select
         out = written = write_report(out, summary, rows, extra, writers)
         if args.calibrate:
             if weights_target.parent != out:

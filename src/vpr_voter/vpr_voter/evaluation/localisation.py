@@ -8,9 +8,17 @@ For query q with true pose P_q and decided reference w_q (the rule's winner, or 
   as a miss, so recalls are over every query with a true pose;
 - median and 90th-percentile position error over the queries that got a posed decision.
 Radii 5, 10 and 25 m; the angle 30 degrees (a forward camera's place seen in roughly its direction).
+
+The position scale a calibration carries (`fit_position_scale`, used by `pose_estimate`): over the
+correct decisions of a posed run, s = sqrt(mean(e_q^2 / (2 d_w^2))), with d_w the map's spacing around
+the decided place (`pose_estimate.place_spacing`): the per-axis RMS position error of a right decision,
+in spacings. It says how this route's queries lie against its map (revisiting the map's own places: s
+small; halfway between two places: about 0.5), which no single rule of spacing fits.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -119,11 +127,21 @@ def markdown(section: Mapping[str, Any]) -> list[str]:
     return lines + [""]
 
 
-def for_report(bags: Sequence, map_bag, table, rows: Sequence[Mapping[str, Any]], ks: Sequence[int],
-               short_reads=None) -> dict[str, Any] | None:
-    """The report's localisation section, or None when the map (`map_bag`, else the first bag holding
-    references) has no poses or no frame has a true pose (/vpr/query/pose in any of `bags`); `short_reads`:
-    see `vpr_msgs_py.bags.read_messages`."""
+@dataclass(frozen=True, eq=False)
+class PosedRun:
+    """The poses of an evaluated run: each frame's true pose and the map's."""
+
+    truth: np.ndarray  # (F, 7) per frame of the ballot table, NaN rows without a true pose
+    places: np.ndarray  # (N, 7) per reference id, NaN rows unposed
+    map_poses: list  # per reference id, the pose or None (as `pose_estimate` takes them)
+    query_poses: dict  # {stamp: pose}
+    source: Path  # the bag the map's poses came from
+
+
+def posed_run(bags: Sequence, map_bag, table, short_reads=None) -> PosedRun | None:
+    """The run's poses, or None when the map (`map_bag`, else the first bag holding references) has no
+    poses or no frame has a true pose (/vpr/query/pose in any of `bags`); `short_reads`: see
+    `vpr_msgs_py.bags.read_messages`."""
     from vpr_msgs_py.bags import topics_of
     from vpr_msgs_py.dataset import QUERY_POSE_TOPIC, REFERENCE_TOPIC
     from vpr_msgs_py.dataset_bags import read_map_poses, read_query_poses
@@ -138,8 +156,32 @@ def for_report(bags: Sequence, map_bag, table, rows: Sequence[Mapping[str, Any]]
             query_poses.update(read_query_poses(bag, short_reads))
     if not places.posed or not any(int(s) in query_poses for s in table.stamps):
         return None
+    return PosedRun(pose_table([query_poses.get(int(s)) for s in table.stamps]), pose_table(places.poses),
+                    list(places.poses), query_poses, Path(source))
+
+
+def fit_position_scale(winners: np.ndarray, correct: np.ndarray, posed: PosedRun) -> float | None:
+    """The position scale s of the module's definition over the frames where `correct` (F,) holds, or None
+    when none of them has a posed decision, a true pose and a spacing > 0."""
+    from vpr_voter.pose_estimate import place_spacing
+
+    winners = np.asarray(winners, np.int64)
+    error, _ = decision_errors(winners, posed.truth, posed.places)
+    spacing = np.full(len(winners), np.nan)
+    valid = (winners >= 0) & (winners < len(posed.places))
+    spacing[valid] = place_spacing(posed.map_poses)[winners[valid]]
+    use = np.asarray(correct, bool) & np.isfinite(error) & np.isfinite(spacing) & (spacing > 0)
+    if not use.any():
+        return None
+    return float(np.sqrt(np.mean(error[use] ** 2 / (2 * spacing[use] ** 2))))
+
+
+def for_report(posed: PosedRun | None, table, rows: Sequence[Mapping[str, Any]], ks: Sequence[int]) -> dict[str, Any] | None:
+    """The report's localisation section of a posed run (None: no section)."""
+    if posed is None:
+        return None
     top1 = {int(k): table.ids[:, :, 0] for k in ks}
     section = evaluate_localisation(table.stamps, table.techniques, top1, winners_from_rows(rows, len(table.stamps)),
-                                    query_poses, places.poses)
-    section["map"] = str(source)
+                                    posed.query_poses, posed.map_poses)
+    section["map"] = str(posed.source)
     return section

@@ -27,6 +27,7 @@ import numpy as np
 from vpr_voter.calibration import (METHODS, Calibration, CalibrationError, batch_evidence, fit_calibration,
                                    load_calibration, reliability, split_frames, write_calibrations)
 from vpr_voter.evaluation.ballots import BallotTable, EvaluationError
+from vpr_voter.evaluation.localisation import PosedRun, fit_position_scale
 from vpr_voter.evaluation.metrics import correct_matches
 from vpr_voter.raw_confidence import published_confidence
 from vpr_voter.rules import PAPER_RULES
@@ -134,9 +135,10 @@ def select_stages(args: argparse.Namespace) -> list[str]:
 
 def run(args: argparse.Namespace, table: BallotTable, rules: list[str], ks: list[int],
         writers: dict[str, Callable[[Path], None]], rows: list[dict[str, Any]] | None = None,
-        calibrations: dict[tuple[str, int], Calibration] | None = None) -> dict[str, Any]:
+        calibrations: dict[tuple[str, int], Calibration] | None = None, posed: PosedRun | None = None) -> dict[str, Any]:
     """The report entries the options ask for; adds the files they write to `writers` and fills the
-    stage and probability columns of `rows` (the evaluator's decisions.csv rows); `calibrations`: `check`'s."""
+    stage and probability columns of `rows` (the evaluator's decisions.csv rows); `calibrations`: `check`'s;
+    `posed`: the run's poses (`localisation.posed_run`), from which --calibrate learns the position scale."""
     extra: dict[str, Any] = {}
     calibrations = check(args, table, rules, ks) if calibrations is None else calibrations
     settings = sequence_settings(args)
@@ -155,7 +157,8 @@ def run(args: argparse.Namespace, table: BallotTable, rules: list[str], ks: list
                            stage_correct=int(int(stage.winners[f]) in truth[f]) if table.labelled[f] else "")
     probabilities: dict[tuple[str, int], np.ndarray] = {}
     if args.calibrate:
-        entry, learned = calibration_entry(runs, rules, ks, settings, args.split, args.calibration_method, probabilities)
+        entry, learned = calibration_entry(runs, rules, ks, settings, args.split, args.calibration_method, probabilities,
+                                           posed)
         extra["probability_calibration"] = entry
         comment = f"vpr-evaluate --calibrate: learned on {entry['learned_on']} of {table.reference_set}"
         writers[CALIBRATION_FILE] = lambda path: write_calibrations(path, learned, comment)
@@ -264,11 +267,14 @@ def measures(runs: Decisions, confidence: np.ndarray, winners: np.ndarray, frame
 
 
 def calibration_entry(runs: Decisions, rules: list[str], ks: list[int], settings: SequenceSettings, split: str,
-                      method: str, probabilities: dict[tuple[str, int], np.ndarray]) -> tuple[dict[str, Any], list]:
+                      method: str, probabilities: dict[tuple[str, int], np.ndarray],
+                      posed: PosedRun | None = None) -> tuple[dict[str, Any], list]:
     """The probability calibration of each rule at each K (and after the sequence stage when one runs):
     learned on the labelled frames of the calibration split, measured on those of the held-out one before
     (the rule's or the stage's own confidence) and after. `probabilities` receives, per (rule, K), the
-    held-out frames' probabilities of the run's decision (NaN elsewhere)."""
+    held-out frames' probabilities of the run's decision (NaN elsewhere). With `posed` (the run's poses),
+    each calibration also carries the position scale of its correct decisions on the calibration split
+    (`localisation.fit_position_scale`), the voter's pose covariance for a right decision."""
     table = runs.table
     learn, held = split_frames(len(table.stamps), split)
     learn, held = learn[table.labelled[learn]], held[table.labelled[held]]
@@ -293,6 +299,9 @@ def calibration_entry(runs: Decisions, rules: list[str], ks: list[int], settings
                     configuration["sequence_settings"] = settings_json(stage_settings)
                 fitted = learn[winners[learn] >= 0]
                 calibration = fit_calibration(evidence[fitted], hits[fitted], method, configuration)
+                if posed is not None:
+                    scale = fit_position_scale(winners, np.isin(np.arange(len(winners)), fitted) & hits, posed)
+                    calibration = dataclasses.replace(calibration, position_scale=scale) if scale else calibration
                 calibrations.append(calibration)
                 probability = np.where(winners >= 0, calibration.probabilities(evidence), 0.0)
                 if stage_settings.sequence == settings.sequence:
