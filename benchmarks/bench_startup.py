@@ -25,11 +25,13 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 BALLOTS_BAG = REPO / "bags" / "corridor_ballots"
 # The bootstrap's warming step, as tools/bootstrap runs it: the loops of vpr-evaluate's default rules, and of the
-# voter's default rule and fallback (each process compiles one loop for the rules it warms first).
-WARM = ["from vpr_voter.rules import PAPER_RULES; from vpr_voter.voting import DEFAULT_FALLBACK_RULE, warm_up; "
-        "warm_up([*PAPER_RULES, DEFAULT_FALLBACK_RULE])",
-        "from vpr_voter.voter_interface import VOTER_PARAMETERS; from vpr_voter.voting import warm_up; "
-        "d = {p.name: p.default for p in VOTER_PARAMETERS}; warm_up([d['rule'], d['fallback_rule']], parallel=False)"]
+# voter's default rule (each with its fallback when a rule can refuse a frame; each process compiles one loop for
+# the rules it warms first).
+WARM = ["from vpr_voter.rules import PAPER_RULES; from vpr_voter.voting import DEFAULT_FALLBACK_RULE, rules_to_compile, "
+        "warm_up; warm_up(rules_to_compile(PAPER_RULES, DEFAULT_FALLBACK_RULE))",
+        "from vpr_voter.voter_interface import VOTER_PARAMETERS; from vpr_voter.voting import rules_to_compile, warm_up; "
+        "d = {p.name: p.default for p in VOTER_PARAMETERS}; "
+        "warm_up(rules_to_compile([d['rule']], d['fallback_rule']), parallel=False)"]
 
 
 def env_with(cache: Path) -> dict[str, str]:
@@ -97,7 +99,8 @@ def figure(values: list[float], unit: str = "s") -> str:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--rules", default="condorcet:schulze,borda:schulze", help="rule:fallback pairs, comma-separated")
+    parser.add_argument("--rules", default="condorcet:schulze,borda:schulze,kemeny:schulze",
+                        help="rule:fallback pairs, comma-separated (kemeny can refuse a frame: its fallback compiles too)")
     parser.add_argument("--skip-evaluate", action="store_true")
     args = parser.parse_args()
     rows = []

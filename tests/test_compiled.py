@@ -25,6 +25,18 @@ VOTER = ("import sys; from vpr_voter.rules import RULES; from vpr_voter.voting i
          "print(sorted(name for name, r in RULES.items() if r.kernel.signatures))")
 
 
+def test_a_fallback_is_compiled_only_beside_a_rule_that_can_refuse_a_frame():
+    from vpr_voter.voting import rules_to_compile
+
+    assert rules_to_compile(["condorcet"], "schulze") == ["condorcet"]  # condorcet decides every frame
+    assert rules_to_compile(["kemeny"], "schulze") == ["kemeny", "schulze"]  # kemeny refuses large cycles
+    assert rules_to_compile(["borda", "kemeny", "borda"], "schulze") == ["borda", "kemeny", "schulze"]
+    assert rules_to_compile(["kemeny"], None) == ["kemeny"] and rules_to_compile(["kemeny"], "") == ["kemeny"]
+    assert not [name for name, r in RULES.items() if r.refuses and name != "kemeny"]  # the rule table's refusers
+    with pytest.raises(Exception, match="unknown"):
+        rules_to_compile(["condorset"], "schulze")
+
+
 def run_voter(cache: Path) -> subprocess.CompletedProcess:
     env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
     done = subprocess.run([sys.executable, "-c", VOTER], capture_output=True, text=True, timeout=900, env=env)

@@ -232,6 +232,13 @@ def test_kemeny_frames_it_refuses_are_decided_by_the_fallback_rule(graph, feeder
                              "the fallback count")
     warnings = [line for line in graph.log("voter").splitlines() if "refused a frame" in line]
     assert len(warnings) == 1 and "repeats at most every 60 s" in warnings[0]  # logged once per minute
+    assert "configured: kemeny (fallback schulze," in graph.log("voter")  # compiled at configure: kemeny refuses
+
+
+def test_a_rule_that_decides_every_frame_leaves_its_fallback_uncompiled(graph, feeder):
+    graph.voter("voter", rule="condorcet", voters=["t0", "t1"], timeout=1.0)
+    feeder.wait_for_voter()
+    assert "configured: condorcet (fallback schulze unused: condorcet decides every frame" in graph.log("voter")
 
 
 def test_params_file_works_and_two_voters_on_one_match_topic_are_warned_about(graph, feeder, tmp_path):

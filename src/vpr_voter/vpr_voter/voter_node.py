@@ -38,7 +38,7 @@ from vpr_voter.voter_core import (Recorder, VoterCore, calibration_warning, min_
 from vpr_voter.voter_diagnostics import VoterDiagnostics
 from vpr_voter.voter_interface import RENAMED_PARAMETERS, VOTER_PARAMETERS
 from vpr_voter.voter_messages import place_match, pose_with_covariance
-from vpr_voter.voting import warm_up
+from vpr_voter.voting import rules_to_compile, warm_up
 
 TICK_S = 0.01
 DIAGNOSTICS_S = 1.0
@@ -73,7 +73,8 @@ class VoterNode(ManagedNode):
             self.core = VoterCore(sync_config(values), voting_settings(values), poses)
             self.beyond_calibration_seen = self.sequence_refused_seen = 0
             self.reported = {}
-            compiled = warm_up([values["rule"], values["fallback_rule"]], parallel=False)  # it decides frame by frame
+            compiled = warm_up(rules_to_compile([values["rule"]], values["fallback_rule"]), parallel=False,
+                               say=self.get_logger().info)  # it decides frame by frame
             stage = voting_settings(values).sequence
             if stage.enabled:  # the stage's kernels too, here rather than on the first frame
                 compiled[f"sequence {stage.sequence}"] = warm_up_sequence(stage)
@@ -96,8 +97,10 @@ class VoterNode(ManagedNode):
                         min_confidence_warning(values)):  # before "configured:", which ends the configure's lines
             if warning:
                 self.get_logger().warning(warning)
-        self.get_logger().info(f"configured: {values['rule']} (fallback {values['fallback_rule']}"
-                               f"{', ' + kernels if kernels else ''}, compiled in {sum(compiled.values()):.2f} s){posed}")
+        fallback = (f"fallback {values['fallback_rule']}" if values["fallback_rule"] in compiled else
+                    f"fallback {values['fallback_rule']} unused: {values['rule']} decides every frame")
+        self.get_logger().info(f"configured: {values['rule']} ({fallback}{', ' + kernels if kernels else ''}, "
+                               f"compiled in {sum(compiled.values()):.2f} s){posed}")
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -129,6 +132,8 @@ class VoterNode(ManagedNode):
         if self.core is not None:
             values = self.effective(self.values)
             settings = voting_settings(values)
+            warm_up(rules_to_compile([settings.rule], settings.fallback_rule), parallel=False,
+                    say=self.get_logger().info)  # a rule switched at run time compiles now, saying so, not on a frame
             warm_up_sequence(settings.sequence)  # a stage switched on at run time compiles now, not on a frame
             changed = settings.min_confidence != self.core.settings.min_confidence
             self.core.configure(sync_config(values), settings)

@@ -150,6 +150,16 @@ def vote_batch(
     return result
 
 
+def rules_to_compile(rules: Iterable[str], fallback_rule: str | None = None) -> list[str]:
+    """The rules a process deciding by `rules` runs: those, and `fallback_rule` only when one of them can
+    refuse a frame (its `refuses`; most rules decide every frame, so their fallback never runs). What the
+    voter and vpr-evaluate give `warm_up`, and what `make bootstrap` warms for their defaults."""
+    rules = list(dict.fromkeys(rules))
+    if fallback_rule and any(get_rule(name).refuses for name in rules):
+        rules = list(dict.fromkeys([*rules, fallback_rule]))
+    return rules
+
+
 def warm_up(rules: Iterable[str], parallel: bool = True, say: Callable[[str], None] = on_stderr) -> dict[str, float]:
     """Compile (or load from numba's cache) the kernels of `rules` for both APIs, so that the first
     frame does not pay for it; the seconds each rule took. The rules not yet compiled in this process

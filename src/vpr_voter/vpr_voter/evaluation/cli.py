@@ -38,7 +38,7 @@ from vpr_voter.evaluation.metrics import correct_matches
 from vpr_voter.evaluation.output import cannot_write, check_output
 from vpr_voter.evaluation.report import damaged_input, evaluate, r, write_report
 from vpr_voter.rules import PAPER_RULES, RULES
-from vpr_voter.voting import DEFAULT_FALLBACK_RULE, warm_up
+from vpr_voter.voting import DEFAULT_FALLBACK_RULE, rules_to_compile, warm_up
 from vpr_voter.weights import write_weights
 
 
@@ -186,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"vpr-evaluate: warning: {', '.join(map(str, args.bags))} carry no ground truth; "
                   "the report has no accuracy figures", file=sys.stderr)
         calibrations = stages.check(args, table, rules, ks)  # refusals (--calibration's entries) before voting
-        warm_up(rules + [fallback] * bool(fallback))  # compile the kernels (or load them from numba's cache) first
+        warm_up(rules_to_compile(rules, fallback))  # compile the kernels (or load them from numba's cache) first
         summary, rows = evaluate(table, rules, ks, args.tie_break, progress=not args.quiet, fallback_rule=fallback)
         extra = {}
         posed = localisation.posed_run(args.bags, args.map, table, short_reads)
