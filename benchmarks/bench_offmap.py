@@ -17,6 +17,9 @@ defaults were chosen on, `--development` prints that sweep); the others (600-699
 are measured only. Stages: the hmm as at HEAD (hmm_lost = 0, no lost state) and with the lost state
 (the defaults); the path at L = 10.
 
+Calibrated recall off the map: the cases' on-map recall at 99% precision with the hmm's confidence and with a
+calibrated P(correct), each half of a case's frames calibrated on the other half of another case (`PARTNERS`).
+
 Calibration: learned on Nordland frames 0-499 (the whole map, every query on it), measured on 500-999,
 plurality and borda + hmm: ECE, AUC-PR, recall at 99% precision, with the evidence as it was (the
 four features of issue 13) and with today's `FEATURES`.
@@ -166,6 +169,39 @@ def calibration(matrices: dict[str, np.ndarray], truth: list[set[int]]) -> None:
     print("(R@99%P: recall over all held-out frames at 99% precision; targets: ECE <= 0.05, R@99%P >= 0.7)")
 
 
+# For the calibrated recall: each half of a case's frames gets a calibration learnt on the other half of another
+# case whose off-map stretch lies in that other half (no frame, and no query image, is both learnt and measured).
+PARTNERS = {"dev 300-399": ("600-699", "100-199"), "600-699": ("dev 300-399", "100-199"),
+            "500-699": ("dev 300-399", "100-199"), "100-199": ("600-699", "dev 300-399")}
+
+
+def calibrated_recall(cases: list[Case], rule: str = "plurality") -> None:
+    """On-map recall and off-map silence at 99% precision with the hmm's own confidence against a logistic
+    calibration (today's `FEATURES`) learnt as PARTNERS says: frames 0-499 by the partner's 500-999, and back."""
+    by_name = {case.name: case for case in cases}
+    runs = {}
+    for case in cases:
+        fused = vote_batch(rule, case.ids, case.scores)
+        stage = sequence_batch(SequenceSettings("hmm"), fused.ranking, fused.scores, places=case.places)
+        runs[case.name] = stage, batch_evidence(fused, case.ids, stage), correct_matches(stage.winners, case.truth)
+    first, second = np.arange(500), np.arange(500, 1000)
+    print(f"\nCalibrated confidence off the map: {rule} + hmm; each half's calibration learnt on the other half of "
+          "another case (PARTNERS)")
+    print(f"{'case':>12} | {'own recall':>10} {'silent':>6} | {'cal recall':>10} {'silent':>6} {'thresh':>6}")
+    for name, (for_first, for_second) in PARTNERS.items():
+        stage, evidence, _ = runs[name]
+        probability = np.zeros(len(evidence))
+        for measured, partner, learnt in ((first, for_first, second), (second, for_second, first)):
+            _, partner_evidence, partner_hits = runs[partner]
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                fitted = fit_calibration(partner_evidence[learnt], partner_hits[learnt])
+            probability[measured] = fitted.probabilities(evidence[measured])
+        own, cal = figures(by_name[name], stage.winners, stage.confidence), figures(by_name[name], stage.winners, probability)
+        print(f"{name:>12} | {own['recall']:10.3f} {own['silence']:6.3f} | {cal['recall']:10.3f} {cal['silence']:6.3f} "
+              f"{cal['threshold']:6.3f}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--development", action="store_true", help="also the sweep the defaults were chosen on")
@@ -179,6 +215,7 @@ def main() -> None:
         development(cases[0])
     print("\nOff-map cases: HOG + SAD top-20, all 1,000 frames")
     report(cases)
+    calibrated_recall(cases)
     calibration(matrices, truth)
 
 
