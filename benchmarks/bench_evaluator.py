@@ -15,10 +15,16 @@
    query x reference similarity matrix would take. The descriptor cache is a temporary folder, so
    the map is described (`--cached` runs it a second time, reading the map from the cache).
 
+3. `figures`: `vpr-evaluate bags/corridor_ballots` (VPR-Bench Corridor, eight techniques, 111 queries, the
+   five paper rules at K = 5) end to end in this process, and the part of it spent writing the figures
+   (`report.write_figures`, `stages.write_figures`, the localisation figures; importing matplotlib included:
+   it is imported when the first figure is drawn). The rule kernels are compiled before timing.
+
 Both datasets live in a temporary folder, removed at the end.
 
-    python benchmarks/bench_evaluator.py                 # both
+    python benchmarks/bench_evaluator.py                 # ballots and in-process
     python benchmarks/bench_evaluator.py ballots
+    python benchmarks/bench_evaluator.py figures [--rules all]
     python benchmarks/bench_evaluator.py in-process [--references 10000 --queries 3000] [--cached]
 """
 from __future__ import annotations
@@ -72,6 +78,34 @@ def bench_ballots() -> None:
         elapsed = time.perf_counter() - start
     print(f"ballots: {TECHNIQUES} techniques x {QUERIES} queries x 5 paper rules x K in 1,5,10,20: {elapsed:.2f} s "
           f"end to end (target < 10 s)")
+
+
+CORRIDOR_BALLOTS = Path(__file__).resolve().parent.parent / "bags" / "corridor_ballots"
+
+
+def bench_figures(rules: str) -> None:
+    from vpr_voter.evaluation import report, stages
+    from vpr_voter.rules import RULES
+
+    spent = [0.0]
+
+    def timed(write):
+        def run(*args, **kwargs):
+            start = time.perf_counter()
+            try:
+                return write(*args, **kwargs)
+            finally:
+                spent[0] += time.perf_counter() - start
+        return run
+
+    warm_up(list(RULES) if rules == "all" else rules.split(","))
+    report.write_figures, stages.write_figures = timed(report.write_figures), timed(stages.write_figures)
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        evaluate([str(CORRIDOR_BALLOTS), "--rules", rules, "--out", str(Path(tmp) / "report"), "--quiet"])
+        elapsed = time.perf_counter() - start
+    print(f"figures: vpr-evaluate bags/corridor_ballots --rules {rules}: figures {spent[0]:.2f} s of {elapsed:.2f} s "
+          "end to end (target: figures <= 1.5 s)")
 
 
 def variant(image: np.ndarray, v: int) -> np.ndarray:
@@ -156,7 +190,8 @@ def bench_in_process(references: int, queries: int, cached: bool) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("which", nargs="?", choices=("ballots", "in-process", "both"), default="both")
+    parser.add_argument("which", nargs="?", choices=("ballots", "in-process", "both", "figures"), default="both")
+    parser.add_argument("--rules", default=",".join(PAPER_RULES), help="figures: the rules evaluated ('all': every rule)")
     parser.add_argument("--references", type=int, default=10_000)
     parser.add_argument("--queries", type=int, default=3_000)
     parser.add_argument("--cached", action="store_true", help="a second in-process run, the map read from the cache")
@@ -165,6 +200,8 @@ def main() -> None:
         bench_ballots()
     if args.which in ("in-process", "both"):
         bench_in_process(args.references, args.queries, args.cached)
+    if args.which == "figures":
+        bench_figures(args.rules)
 
 
 if __name__ == "__main__":

@@ -94,7 +94,7 @@ def test_decisions_csv_recomputes_the_reports_figures(tmp_path, off_map_bag):
             recall, threshold = recall_at_precision_by_hand([float(row["confidence"]) for row in mine],
                                                             [row["correct"] == "1" for row in mine], on_map, 0.99)
             assert frame["recall_at_99_precision"] == pytest.approx(recall, abs=1e-6)
-            answered = [row for row in mine if row["ground_truth"] == "off-map" and int(row["winner"]) >= 0
+            answered = [row for row in mine if row["ground_truth"] == "off-map" and int(row["reference_id"]) >= 0
                         and threshold is not None and float(row["confidence"]) >= threshold]
             assert frame["off_map"]["answered_at_99_precision"] == pytest.approx(len(answered) / len(OFF_MAP))
             stage = report["sequence"]["by_k"][k]["rules"][rule]

@@ -30,7 +30,7 @@ def test_an_evaluation_with_calibration_counts_the_frames_kemeny_refuses(tmp_pat
         assert set(entry["rules"]) == set(rules)
         refused = {rule: e["refused_frames"] for rule, e in entry["rules"].items()}
         assert all(n == 0 for rule, n in refused.items() if rule != "kemeny")
-        undecided = sum(row["rule"] == "kemeny" and row["k"] == k and row["winner"] == "-1" for row in decisions)
+        undecided = sum(row["rule"] == "kemeny" and row["k"] == k and row["reference_id"] == "-1" for row in decisions)
         assert refused["kemeny"] == undecided
         if refused["kemeny"]:
             assert f"kemeny refused {refused['kemeny']} of 111 frames at K = {k}" in summary
@@ -47,5 +47,5 @@ def test_by_default_the_frames_a_rule_refuses_are_decided_by_the_voters_fallback
     with open(out / "decisions.csv") as f:
         decisions = [row for row in csv.DictReader(f) if row["rule"] == "kemeny"]
     refused = report["by_k"]["20"]["rules"]["kemeny"]["refused_frames"]
-    assert refused > 0 and report["fallback_rule"] == "schulze" and all(row["winner"] != "-1" for row in decisions)
+    assert refused > 0 and report["fallback_rule"] == "schulze" and all(row["reference_id"] != "-1" for row in decisions)
     assert "decided by the fallback rule schulze" in (out / "summary.md").read_text()

@@ -227,7 +227,7 @@ def test_a_later_folder_becomes_a_query_bag_whose_ground_truth_is_the_csvs_and_w
     with open(out / "decisions.csv", newline="") as f:
         decisions = [row for row in DictReader(f) if row["rule"] == "plurality"]
     for k in ("1", "5"):
-        winners = {int(row["frame"]): int(row["winner"]) for row in decisions if row["k"] == k}
+        winners = {int(row["frame"]): int(row["reference_id"]) for row in decisions if row["k"] == k}
         assert sorted(winners) == list(range(len(stamps)))
         # the report's figures against the CSVs: a winner is correct when it lies within 5 m of the query
         errors = [math.hypot(*(map_route[w, :2] - query_route[q, :2])) for q, w in winners.items()]

@@ -55,7 +55,7 @@ def test_recalls_count_every_posed_query_and_errors_only_the_decided_ones():
 
 def test_per_rule_and_technique_at_each_k_from_the_evaluators_rows():
     stamps = np.array([10, 20, 30])
-    rows = [{"frame": f, "k": 5, "rule": "borda", "winner": w} for f, w in enumerate([0, 1, 3])]
+    rows = [{"frame": f, "k": 5, "rule": "borda", "reference_id": w} for f, w in enumerate([0, 1, 3])]
     winners = winners_from_rows(rows, 3)
     assert winners[(5, "borda")].tolist() == [0, 1, 3]
     top1 = {5: np.array([[0, 3], [1, 3], [-1, 3]])}

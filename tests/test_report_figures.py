@@ -91,8 +91,10 @@ def test_pr_figure_draws_the_paper_rules_and_the_best_others_beside_every_techni
     assert set(PAPER_RULES) <= set(drawn) and len(drawn) == len(PAPER_RULES) + figures.BEST_RULES
     assert set(drawn) - set(PAPER_RULES) == set(entry["ranking"][: figures.BEST_RULES])
     fig = figures.pr_figure(entry, 5)
-    rules_ax, techniques_ax = fig.axes[:2]
-    assert sorted(line.get_label().split(" ")[0] for line in rules_ax.lines) == sorted(drawn)
+    rules_axes = [ax for ax in fig.axes if ax.get_title().startswith("Rules")]
+    techniques_ax = next(ax for ax in fig.axes if ax.get_title().startswith("Techniques"))
+    assert len(rules_axes) == 2  # 10 lines: two panels of 5 (small multiples past 6 lines)
+    assert sorted(line.get_label().split(" ")[0] for ax in rules_axes for line in ax.lines) == sorted(drawn)
     assert sorted(line.get_label().split(" ")[0] for line in techniques_ax.lines) == ["cohog", "hog", "sad"]
     assert "9 more rules in report.json" in fig._suptitle.get_text()
     plt.close(fig)
@@ -125,5 +127,6 @@ def test_cross_dataset_radar_has_an_axis_per_dataset_and_a_polygon_per_rule():
 
 
 def test_captions_name_each_figure():
-    assert figures.caption("radar_k5.png").startswith("Performance bounds") and figures.caption("radar_k5.png").endswith("K = 5")
+    radar = figures.caption("radar_k5.png")
+    assert radar.startswith("Performance bounds") and ", K = 5. Read: " in radar and "\n" not in radar  # what, how to read
     assert figures.caption("other.png") == "other.png"

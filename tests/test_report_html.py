@@ -3,6 +3,7 @@ known Markdown and by rendering a real report in headless Chromium (Debian's `ch
 every figure must decode and every table appear."""
 from __future__ import annotations
 
+import html
 import re
 import shutil
 import subprocess
@@ -12,6 +13,7 @@ import pytest
 
 from conftest import REPO
 from helpers.ballot_bags import write_ballots
+from vpr_voter.evaluation import figures
 from vpr_voter.evaluation.cli import main as evaluate_main
 from vpr_voter.evaluation.html import ReportHtmlError, body, write_html
 
@@ -67,11 +69,17 @@ def test_report_html_renders_every_figure_in_headless_chromium(tmp_path):
     out = tmp_path / "report"
     assert evaluate_main([str(BALLOTS), "--top-k", "1,5", "--out", str(out), "--quiet"]) == 0
     text = self_contained(out / "report.html")
-    assert text.count("<img ") == 6  # radar, PR and McNemar at each K
+    assert text.count("<img ") == 8  # radar, PR, recall@N and McNemar at each K
+    for k in (1, 5):
+        for kind in ("radar", "pr", "recall", "mcnemar"):
+            assert f'<figcaption>{html.escape(figures.caption(f"{kind}_k{k}.png"))}</figcaption>' in text, (kind, k)
+    assert text.count("<figcaption>") == 8 and text.count("Read: ") >= 8  # what it shows, and how to read it
+    toc = re.search(r'<nav class="toc">(.*?)</nav>', text).group(1)
+    assert re.findall(r'href="#([^"]+)"', toc) == re.findall(r'<h2 id="([^"]+)"', text) == ["k-1", "k-5"]
     (tmp_path / "elsewhere").mkdir()
     moved = shutil.copy(out / "report.html", tmp_path / "elsewhere" / "report.html")  # needs no file beside it
     tag = rendered(Path(moved), tmp_path)
-    assert 'data-figures="6/6"' in tag
+    assert 'data-figures="8/8"' in tag
     tables = int(re.search(r'data-tables="(\d+)"', tag).group(1))
     assert tables == 2 * 3  # per K: rules, techniques, McNemar
 
@@ -84,7 +92,7 @@ def test_cross_dataset_report_html_holds_every_dataset(tmp_path):
     text = self_contained(out / "report.html")
     assert 'id="corridor-' in text and 'id="toy-' in text
     tag = rendered(out / "report.html", tmp_path)
-    assert 'data-figures="7/7"' in tag  # the cross-dataset figure and 3 per dataset
+    assert 'data-figures="9/9"' in tag  # the cross-dataset figure and 4 per dataset
 
 
 def test_write_html_refuses_a_summary_naming_a_missing_figure(tmp_path):

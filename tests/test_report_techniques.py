@@ -52,7 +52,7 @@ def test_techniques_get_pr_and_recall_at_n_rows(tmp_path):
             within = np.mean([bool(set(table.ids[f, n, :depth].tolist()) & table.truth[f]) for f in range(len(hits))])
             assert got["recall_at_n"][str(depth)] == pytest.approx(within, abs=1e-6), (name, depth)
         assert len(got["pr_curve"]["precision"]) == len(got["pr_curve"]["recall"]) > 0
-    assert "| technique | correct | accuracy | AUC-PR | recall @ 100% precision | R@1 | R@5 | R@10 |" in summary
+    assert "| technique | correct | accuracy | AUC-PR | EP | recall @ 100% precision | R@1 | R@5 | R@10 | R@25 |" in summary
     assert f"| HybridNet | 100 | 0.901 | {entry['techniques']['HybridNet']['auc_pr']:.3f} |" in summary
 
 

@@ -158,7 +158,7 @@ def test_a_calibration_learned_offline_on_the_query_run_gives_the_live_voter_the
     assert sorted(matches) == sorted(rows) and len(rows) == frames
     for stamp, row in rows.items():
         match = matches[stamp]
-        assert (match.reference_id, match.sequence) == (int(row["stage_winner"]), "hmm"), row
+        assert (match.reference_id, match.sequence) == (int(row["stage_reference_id"]), "hmm"), row
         # decisions.csv rounds to 6 decimals (<= 5e-7), PlaceMatch.confidence is a float32 (<= 6e-8 below 1)
         assert match.confidence == pytest.approx(float(row["probability"]), abs=1e-6), row
     assert posed == {s for s, m in matches.items() if m.confidence >= min_confidence}

@@ -36,7 +36,7 @@ def test_a_decided_frame_is_the_vote_of_its_ballots_cut_to_ranking_size():
     assert outcome.winner == expected.winner and outcome.ranking.tolist() == expected.ranking[:2].tolist()
     assert outcome.result.refused_rule == "" and outcome.pose is None
     line = json.loads(record_line(outcome))
-    assert line["winner"] == expected.winner and line["voters"] == ["hog", "sad"] and line["abstained"] == []
+    assert line["reference_id"] == expected.winner and line["voters"] == ["hog", "sad"] and line["abstained"] == []
 
 
 def test_a_frame_the_rule_refuses_is_decided_by_the_fallback_and_counted():
@@ -289,7 +289,7 @@ def test_the_record_file_on_a_full_disk_stops_recording_once_and_the_voter_goes_
     assert [good.write(o) for o in outcomes] == ["", "", ""] and good.unrecorded == 0
     good.close()
     lines = (tmp_path / "decisions.jsonl").read_text().splitlines()
-    assert [json.loads(line)["winner"] for line in lines] == [1, 2, 3]
+    assert [json.loads(line)["reference_id"] for line in lines] == [1, 2, 3]
     with pytest.raises(ValueError, match=r"record .*missing.*cannot open"):
         Recorder(tmp_path / "missing" / "decisions.jsonl")
 

@@ -321,6 +321,6 @@ def record_line(outcome: Outcome) -> str:
     """The JSON line `record` appends for a decided frame."""
     d, r = outcome.decision, outcome.result
     return json.dumps({"stamp_ns": d.stamp_ns, "rule": r.rule, "refused_rule": r.refused_rule,
-                       "winner": outcome.winner, "confidence": round(outcome.confidence, 9),
-                       "rule_winner": int(r.winner), "rule_confidence": round(float(r.confidence), 9),
+                       "reference_id": outcome.winner, "confidence": round(outcome.confidence, 9),
+                       "rule_reference_id": int(r.winner), "rule_confidence": round(float(r.confidence), 9),
                        "voters": list(d.voters), "missing": list(d.missing), "abstained": list(d.abstained)})

@@ -105,8 +105,10 @@ def frame_name(stamp_ns: int) -> str:
     return f"frame {stamp_ns} ns" + (f" (query {index})" if index is not None else "")
 
 
-def load_ballot_bags(bags: list[Path], k_max: int, strict: bool = True, short_reads: Reads = None) -> BallotTable:
-    """Every Ballot on /vpr/ballots of the bags, frames keyed by header stamp, top `k_max` kept.
+def load_ballot_bags(bags: list[Path], k_max: int, strict: bool = True, short_reads: Reads = None,
+                     depth: int = 0) -> BallotTable:
+    """Every Ballot on /vpr/ballots of the bags, frames keyed by header stamp, top max(`k_max`, `depth`) kept
+    (`depth`: ids kept beyond the K reported, for recall@N; never refused, lowered to the longest ballot).
 
     Each ballot passes `validate_ballot` (the live voter's check); one that breaks it stops the load
     with the bag, frame, technique and problem. A technique's first non-empty ballot of a frame counts
@@ -160,12 +162,12 @@ def load_ballot_bags(bags: list[Path], k_max: int, strict: bool = True, short_re
                               f"choose K from 1 to {longest}")
     if duplicates:
         warnings.append(f"{duplicates} ballots repeat a technique's ballot of the same frame; the first was used")
-    k = min(k_max, longest)
+    k, reported = min(max(k_max, depth), longest), min(k_max, longest)
     techniques = sorted({t for frame in per_frame.values() for t in frame})
     for technique in techniques:
         own = max(len(frame[technique][0]) for frame in per_frame.values() if technique in frame)
-        if own < k:
-            warnings.append(f"the ballots of {technique} hold at most {own} ids: at K = {k} they rank only those")
+        if own < reported:
+            warnings.append(f"the ballots of {technique} hold at most {own} ids: at K = {reported} they rank only those")
     stamps = np.array(sorted(per_frame), np.int64)
     ids = np.full((len(stamps), len(techniques), k), -1, np.int64)
     scores = np.zeros(ids.shape)
@@ -197,10 +199,10 @@ def labelled_truth(truth: dict[int, set[int]], stamps: np.ndarray) -> tuple[list
 def compute_ballots(bag: Path, techniques: list[str], k_max: int, progress: bool = True, strict: bool = True,
                     reference: Path | None = None, params: dict[str, dict] | None = None,
                     cache_dir: str | Path | None = None, timings: dict[str, float] | None = None,
-                    short_reads: Reads = None) -> BallotTable:
+                    short_reads: Reads = None, depth: int = 0) -> BallotTable:
     """Run image techniques in-process on a dataset or query bag (its queries against its own map, or
-    against `reference`, a map bag), top `k_max` kept; beyond the reference count it is refused when
-    `strict`, else lowered to it. `params`: {technique: {parameter: value}}; `cache_dir`: the
+    against `reference`, a map bag), top max(`k_max`, `depth`) kept; `k_max` beyond the reference count is
+    refused when `strict`, else lowered to it (`depth`, ids kept for recall@N, is lowered to it). `params`: {technique: {parameter: value}}; `cache_dir`: the
     descriptor cache (None: the default, "": none); `timings`, when given, receives each technique's
     mean compute time per query (s); see `compute`. Damaged JPEGs (see `DamagedImage`) are used as they
     decode and listed in the table's `damaged_images`."""
@@ -241,7 +243,7 @@ def compute_ballots(bag: Path, techniques: list[str], k_max: int, progress: bool
         raise EvaluationError(f"{bag} has no query images on {QUERY_TOPIC} or {QUERY_COMPRESSED_TOPIC}")
     stamps = np.array([f[0] for f in frames], np.int64)
     images = [f[2] for f in frames]
-    k = min(k_max, len(refs_images))
+    k = min(max(k_max, depth), len(refs_images))
     check_techniques(techniques)
     computed = run_techniques(techniques, params or {}, refs_images, images, stamps, k, progress, cache_dir)
     ids = np.stack([c.ids for c in computed], axis=1)

@@ -31,10 +31,10 @@ from pathlib import Path
 import numpy as np
 
 from vpr_msgs_py.bags import BagError, PartialBagError, ShortReads
-from vpr_voter.evaluation import across, datasets, localisation, stages
+from vpr_voter.evaluation import across, datasets, figures, localisation, stages
 from vpr_voter.evaluation.ballots import BallotTable, EvaluationError, compute_ballots, load_ballot_bags
 from vpr_voter.evaluation.compute import parse_params
-from vpr_voter.evaluation.metrics import correct_matches
+from vpr_voter.evaluation.metrics import RECALL_NS, correct_matches
 from vpr_voter.evaluation.output import cannot_write, check_output
 from vpr_voter.evaluation.report import damaged_input, evaluate, r, write_report
 from vpr_voter.rules import PAPER_RULES, RULES
@@ -70,10 +70,10 @@ def check_weights_target(weights_out: Path | None, out: Path) -> Path:
 
 def load(bags: list[Path], techniques: list[str], k_max: int, progress: bool, strict: bool = True,
          reference: Path | None = None, params: dict[str, dict] | None = None,
-         cache_dir: str | Path | None = None, short_reads: ShortReads | None = None) -> BallotTable:
+         cache_dir: str | Path | None = None, short_reads: ShortReads | None = None, depth: int = 0) -> BallotTable:
     """The ballots of ballots bags, or those of `techniques` run on a dataset or query bag against its own
     map or `reference`, a map bag (see `ballots`); with both, the named techniques the ballots lack are
-    run on the dataset bag (see `datasets.load_mixed`). `short_reads`: see `ballots`."""
+    run on the dataset bag (see `datasets.load_mixed`). `short_reads`, `depth` (ids kept beyond K): see `ballots`."""
     from vpr_msgs_py.bags import topics_of
     from vpr_msgs_py.dataset import BALLOT_TOPIC
 
@@ -83,15 +83,15 @@ def load(bags: list[Path], techniques: list[str], k_max: int, progress: bool, st
     with_ballots = [b for b in bags if BALLOT_TOPIC in topics_of(b)]
     with_images = [b for b in bags if b not in with_ballots]
     if with_ballots:
-        table = load_ballot_bags(with_ballots, k_max, strict, short_reads)
+        table = load_ballot_bags(with_ballots, k_max, strict, short_reads, depth)
         if with_images and techniques:
             return datasets.load_mixed(table, with_images[0], techniques, lambda bag, names: compute_ballots(
-                bag, names, k_max, progress, strict, reference, params, cache_dir, short_reads=short_reads))
+                bag, names, k_max, progress, strict, reference, params, cache_dir, short_reads=short_reads, depth=depth))
         return table.select(techniques) if techniques else table
     if not techniques:
         raise EvaluationError(f"{bags[0]} holds no ballots: name image techniques to run with --techniques (hog,sad,...)")
     return compute_ballots(bags[0], techniques, k_max, progress, strict, reference, params, cache_dir,
-                           short_reads=short_reads)
+                           short_reads=short_reads, depth=depth)
 
 
 def caused_by(error: BaseException, kind: type[BaseException]) -> BaseException | None:
@@ -175,7 +175,8 @@ def main(argv: list[str] | None = None) -> int:
         techniques = [t for t in args.techniques.split(",") if t]
         table = load(args.bags, techniques, max(ks), not args.quiet, strict=args.top_k is not None, reference=args.map,
                      params=parse_params(args.param, techniques),
-                     cache_dir={"": None, "none": ""}.get(args.cache_dir, args.cache_dir), short_reads=short_reads)
+                     cache_dir={"": None, "none": ""}.get(args.cache_dir, args.cache_dir), short_reads=short_reads,
+                     depth=RECALL_NS[-1])  # full ballots: a technique's recall@N whatever K
         if args.top_k is None and table.k < DEFAULT_K:
             print(f"vpr-evaluate: the ballots hold {table.k} ids: reporting K = {table.k} "
                   f"(the default K = {DEFAULT_K} is beyond them)", file=sys.stderr)
@@ -214,7 +215,9 @@ def main(argv: list[str] | None = None) -> int:
             if weights_target.parent == out:  # inside the report: written with it, so the next run may replace it
                 writers[weights_target.name] = write
         extra.update(stages.run(args, table, rules, ks, writers, rows, calibrations, posed))  # --sequence, probabilities, --select
-        out = written = write_report(out, summary, rows, extra, writers)
+        pose_figures = None if located is None else lambda folder, report: figures.write_localisation_figures(
+            folder, report, localisation.figure_data(posed, table, rows, ks))  # the route and the error CDF
+        out = written = write_report(out, summary, rows, extra, writers, pose_figures)
         if args.calibrate:
             if weights_target.parent != out:
                 try:

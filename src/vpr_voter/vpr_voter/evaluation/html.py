@@ -3,7 +3,8 @@ data URIs (no file beside it is needed, no network is reached).
 
 The page is built from summary.md itself, so the two always say the same. The Markdown is the
 subset the report writes: headings (#, ##, ###), paragraphs, pipe tables (a `---:` column is right
-aligned), a figure alone on a line (`![caption](file.png)`), **bold**, `code` and backslash escapes.
+aligned), a figure alone on a line (`![caption](file.png)`, the caption shown under it), **bold**, `code`
+and backslash escapes. A table of contents after the title links every section (## heading).
 A cross-dataset report (see `datasets`) appends each dataset's summary.md from its subfolder, one
 heading level down, with that folder's figures.
 """
@@ -31,6 +32,7 @@ figure { margin: 1rem 0; }
 figure img { max-width: 100%; height: auto; border: 1px solid #eee; }
 figcaption { font-size: .8rem; color: #555; }
 nav ul { columns: 2; }
+nav.toc { background: #f7f7f7; border: 1px solid #e3e3e3; padding: .3rem 1rem; }
 """
 
 
@@ -127,6 +129,15 @@ def body(markdown: str, folder: Path, demote: int = 0, prefix: str = "") -> str:
     return "\n".join(out)
 
 
+SECTION = re.compile(r'<h2 id="(?P<id>[^"]+)">(?P<text>.*?)</h2>')
+
+
+def contents(html_body: str) -> str:
+    """The table of contents of a page body: a link to each of its ## sections ("" when it has none)."""
+    links = [f'<li><a href="#{m["id"]}">{m["text"]}</a></li>' for m in SECTION.finditer(html_body)]
+    return f'<nav class="toc"><p>Contents</p><ul>{"".join(links)}</ul></nav>' if links else ""
+
+
 def page(title: str, parts: Sequence[str]) -> str:
     return ("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
             "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n"
@@ -139,7 +150,9 @@ def write_html(folder: Path, datasets: Sequence[str] = ()) -> Path:
     subfolder's summary.md); returns the page's path."""
     text = (folder / "summary.md").read_text()
     first = next((line.lstrip("#").strip() for line in text.splitlines() if line.startswith("# ")), "VPR evaluation")
-    parts = [body(text, folder)]
+    main = body(text, folder)
+    heading = main.find("</h1>") + len("</h1>") if "</h1>" in main else 0
+    parts = [main[:heading] + contents(main) + main[heading:]]
     if datasets:
         parts.insert(0, "<nav><p>Datasets:</p><ul>" + "".join(
             f'<li><a href="#{slug(name)}-">{html.escape(name)}</a></li>' for name in datasets) + "</ul></nav>")

@@ -102,7 +102,7 @@ def winners_from_rows(rows: Sequence[Mapping[str, Any]], frames: int) -> dict[tu
     out: dict[tuple[int, str], np.ndarray] = {}
     for row in rows:
         key = (int(row["k"]), str(row["rule"]))
-        out.setdefault(key, np.full(frames, -1, np.int64))[int(row["frame"])] = int(row["winner"])
+        out.setdefault(key, np.full(frames, -1, np.int64))[int(row["frame"])] = int(row["reference_id"])
     return out
 
 
@@ -185,3 +185,26 @@ def for_report(posed: PosedRun | None, table, rows: Sequence[Mapping[str, Any]],
                                     posed.query_poses, posed.map_poses)
     section["map"] = str(posed.source)
     return section
+
+
+def figure_data(posed: PosedRun, table, rows: Sequence[Mapping[str, Any]], ks: Sequence[int]) -> dict[str, Any]:
+    """What the trajectory and error-CDF figures draw (`figures.write_localisation_figures`): the map's and
+    the queries' poses and, per K, each rule's and technique's decided ids, wrong flags (not in the ground
+    truth; False for frames without one) and position errors (NaN: no posed decision)."""
+    from vpr_voter.evaluation.metrics import correct_matches
+
+    truth_ids = table.truth or [set()] * len(table.stamps)
+    labelled = np.asarray(table.labelled, bool)
+
+    def decided(ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return ids, labelled & ~correct_matches(ids, truth_ids)
+
+    winners = winners_from_rows(rows, len(table.stamps))
+    out: dict[str, Any] = {"places": posed.places, "truth": posed.truth, "radii": RADII_M, "by_k": {}}
+    for k in ks:
+        entry: dict[str, Any] = {"rules": {rule: decided(w) for (kk, rule), w in winners.items() if kk == int(k)},
+                                 "techniques": {t: decided(table.ids[:, n, 0]) for n, t in enumerate(table.techniques)}}
+        entry["errors"] = {name: decision_errors(ids, posed.truth, posed.places)[0]
+                           for name, (ids, _) in [*entry["rules"].items(), *entry["techniques"].items()]}
+        out["by_k"][str(k)] = entry
+    return out

@@ -1,4 +1,5 @@
-"""Metrics of place matches against ground truth: accuracy, PR curves, Recall@N, McNemar's test.
+"""Metrics of place matches against ground truth: accuracy, PR curves, Extended Precision, Recall@N,
+McNemar's test.
 
 A query's decision is correct when the matched reference id is one of the query's correct ids. An
 off-map query (an empty ground truth: no reference is correct) is a negative: an answer to it is a
@@ -18,6 +19,7 @@ Z_LEVELS = {"90%": 1.6448536269514722, "95%": 1.959963984540054, "99%": 2.575829
 ALPHAS = {"90%": 0.10, "95%": 0.05, "99%": 0.01}  # two-sided error rate of each level
 EXACT_BELOW = 25  # discordant pairs below which the exact binomial test decides (the usual rule)
 EXACT, Z_TEST = "exact", "z"  # McNemar.test: which test decided the marks
+RECALL_NS = tuple(range(1, 26))  # the N of recall@N the report gives (where the rankings are that deep)
 
 
 def correct_matches(winners: np.ndarray, truth: list[set[int]]) -> np.ndarray:
@@ -57,6 +59,16 @@ def pr_curve(confidence: np.ndarray, correct: np.ndarray, positives: int | None 
     return PrCurve(conf[last_of_group], precision, recall, auc, float(full.max()) if len(full) else 0.0)
 
 
+def extended_precision(curve: PrCurve) -> float:
+    """Extended Precision (Ferrarini et al., "Exploring Performance Bounds of Visual Place Recognition Using
+    Extended Precision", RA-L 2020): EP = (P_R0 + R_P100) / 2, with P_R0 the precision at the curve's lowest
+    recall (of the most confident decisions, accepted alone) and R_P100 the highest recall at 100% precision
+    (0 when no threshold reaches it). In [0, 1]; 0 for an empty curve."""
+    if not len(curve.precision):
+        return 0.0
+    return float((curve.precision[0] + curve.recall_at_full_precision) / 2)
+
+
 def threshold_at_precision(confidence: np.ndarray, correct: np.ndarray, precision: float,
                            positives: int | None = None) -> tuple[float | None, float]:
     """(threshold, recall) of the confidence threshold (decisions with confidence >= it are accepted) of
@@ -78,13 +90,17 @@ def answered(winners: np.ndarray, confidence: np.ndarray, threshold: float | Non
     return published & (confidence >= threshold) if threshold is not None else np.zeros(len(winners), bool)
 
 
-def recall_at_n(rankings: np.ndarray, truth: list[set[int]], ns: tuple[int, ...] = (1, 5, 10, 20)) -> dict[int, float]:
-    """Share of queries with a correct id among the first N of the fused ranking ((Q, C) ids, -1 padded)."""
-    out = {}
-    for n in ns:
-        hits = [bool(set(int(i) for i in row[:n] if i >= 0) & t) for row, t in zip(rankings, truth)]
-        out[n] = float(np.mean(hits)) if hits else 0.0
-    return out
+def recall_at_n(rankings: np.ndarray, truth: list[set[int]], ns: tuple[int, ...] = RECALL_NS) -> dict[int, float]:
+    """Recall@N: the share of queries with a correct id among the first N of their ranking ((Q, C) ids, -1
+    padded: a rule's fused ranking, or a technique's ballot)."""
+    first = np.array([first_correct(row, t) for row, t in zip(rankings, truth)], dtype=np.float64)
+    return {n: float(np.mean(first < n)) if len(first) else 0.0 for n in ns}
+
+
+def first_correct(ranking: np.ndarray, correct: set[int]) -> float:
+    """The 0-based place of the first correct id in `ranking` (-1 padded), inf when it lists none."""
+    hits = np.flatnonzero(np.isin(ranking, list(correct))) if correct else ()
+    return float(hits[0]) if len(hits) else np.inf
 
 
 @dataclass(frozen=True)

@@ -18,10 +18,10 @@ import numpy as np
 from vpr_msgs_py.bags import ShortRead
 from vpr_voter.evaluation import significance, stages
 from vpr_voter.evaluation.ballots import BallotTable, DamagedImage
-from vpr_voter.evaluation.figures import caption, write_figures
+from vpr_voter.evaluation.figures import LOCALISATION, caption, kind_of, write_figures
 from vpr_voter.evaluation.html import write_html
-from vpr_voter.evaluation.metrics import (answered, correct_matches, oracle_bound, pr_curve, recall_at_n,
-                                          threshold_at_precision)
+from vpr_voter.evaluation.metrics import (RECALL_NS, answered, correct_matches, extended_precision, oracle_bound,
+                                          pr_curve, recall_at_n, threshold_at_precision)
 from vpr_voter.evaluation.output import cannot_write, check_output, commit, new_staging
 from vpr_voter.raw_confidence import published_confidence
 from vpr_voter.result import BatchResult
@@ -36,20 +36,21 @@ def r(x: float) -> float:
 
 
 def decision_figures(winners: np.ndarray, confidence: np.ndarray, ranking: np.ndarray, hits: np.ndarray,
-                     truth: Sequence[set[int]], off_map: np.ndarray) -> dict[str, Any]:
+                     truth: Sequence[set[int]], off_map: np.ndarray, ns: Sequence[int] = RECALL_NS) -> dict[str, Any]:
     """The figures of decisions of labelled frames (`off_map`: those whose ground truth is empty):
-    correct, accuracy (correct over the on-map queries), AUC-PR and recall at 100% and 99% precision (an
-    answer to an off-map query is a false positive; recall over the on-map queries), R@N (on-map
-    queries), the PR curve, and `off_map`: the share of off-map queries answered (a winner with
-    confidence > 0) and answered at the threshold of 99% precision (`metrics.threshold_at_precision`)."""
+    correct, accuracy (correct over the on-map queries), AUC-PR, Extended Precision and recall at 100% and
+    99% precision (an answer to an off-map query is a false positive; recall over the on-map queries), R@N
+    of `ranking` for N in `ns` (on-map queries), the PR curve, and `off_map`: the share of off-map queries
+    answered (a decision with confidence > 0) and answered at the threshold of 99% precision
+    (`metrics.threshold_at_precision`)."""
     on = ~np.asarray(off_map, bool)
     positives, off = int(on.sum()), int((~on).sum())
     curve = pr_curve(confidence, hits, positives)
     threshold, recall_99 = threshold_at_precision(confidence, hits, 0.99, positives)
     share = (lambda published: r(published[~on].mean())) if off else (lambda published: 0.0)
     return dict(correct=int(hits.sum()), accuracy=r(hits.sum() / positives) if positives else 0.0, auc_pr=r(curve.auc),
-                recall_at_100_precision=r(curve.recall_at_full_precision), recall_at_99_precision=r(recall_99),
-                recall_at_n={str(n): r(v) for n, v in recall_at_n(ranking[on], [t for t, o in zip(truth, on) if o]).items()},
+                extended_precision=r(extended_precision(curve)), recall_at_100_precision=r(curve.recall_at_full_precision), recall_at_99_precision=r(recall_99),
+                recall_at_n={str(n): r(v) for n, v in recall_at_n(ranking[on], [t for t, o in zip(truth, on) if o], ns).items()},
                 pr_curve={"precision": [r(x) for x in curve.precision], "recall": [r(x) for x in curve.recall]},
                 off_map={"queries": off, "answered": share(answered(winners, confidence)),
                          "threshold_99_precision": None if threshold is None else r(threshold),
@@ -87,7 +88,10 @@ def evaluate(table: BallotTable, rules: list[str], ks: list[int], tie_break: str
     """Summary dict and per-frame rows for each K (on the frames selected by `frames`, default all).
 
     The figures are those of the labelled frames among them (`decision_figures`); a frame without a
-    ground-truth message has a row, never a figure. A frame a rule refuses (kemeny beyond its exact
+    ground-truth message has a row, never a figure. A rule's R@N is of its fused ranking at K (N = 1..25:
+    past the ids its K-long ballots list it stops rising); a technique's of its full ballot (the table's
+    depth, whatever K: N = 1..min(25, depth), `recall_depth` in the summary). Rules are ranked by correct
+    matches, then AUC-PR; `ranking_groups` holds the ties (equal correct matches) in that order. A frame a rule refuses (kemeny beyond its exact
     bound) is decided by `fallback_rule`, as the live voter decides it (None: undecided); either way it
     is counted in the rule's `refused_frames`. Rows carry the sequence stage's columns empty (`ROW_FIELDS`;
     `stages.run` fills them)."""
@@ -104,7 +108,9 @@ def evaluate(table: BallotTable, rules: list[str], ks: list[int], tie_break: str
                                "reference_set": table.reference_set, "has_ground_truth": has_truth,
                                "queries": {"on_map": int(len(off_map) - off_map.sum()), "off_map": int(off_map.sum()),
                                            "without_ground_truth": int(len(frames) - len(measured))},
-                               "fallback_rule": fallback_rule or "", "by_k": {}}
+                               "fallback_rule": fallback_rule or "", "recall_depth": table.k, "by_k": {}}
+    technique_ns = [n for n in RECALL_NS if n <= table.k]
+    full_ids = table.ids[frames][measured]  # every technique's full ballot: its recall@N whatever K
     rows = []
     for k in tqdm(ks, desc="K", disable=not progress, leave=False):
         ids, scores = table.top(k)
@@ -127,7 +133,7 @@ def evaluate(table: BallotTable, rules: list[str], ks: list[int], tie_break: str
             labelled = table.labelled[frames]
             for f, frame in enumerate(frames):
                 rows.append(dict(ROW_DEFAULTS, frame=int(frame), stamp_ns=int(table.stamps[frame]), k=k, rule=rule,
-                                 ground_truth=kinds[frame], winner=int(result.winners[f]), confidence=r(confidence[f]),
+                                 ground_truth=kinds[frame], reference_id=int(result.winners[f]), confidence=r(confidence[f]),
                                  correct=int(hits[f]) if labelled[f] else ""))
         top1 = ids[measured, :, 0]
         technique_correct: dict[str, np.ndarray] = {}
@@ -135,13 +141,15 @@ def evaluate(table: BallotTable, rules: list[str], ks: list[int], tie_break: str
             for n, technique in enumerate(table.techniques):
                 winners, confidence = technique_decisions(ids[measured, n], scores[measured, n])
                 hits = technique_correct[technique] = correct_matches(winners, truth)
-                entry["techniques"][technique] = decision_figures(winners, confidence, ids[measured, n], hits, truth, off_map)
+                entry["techniques"][technique] = decision_figures(winners, confidence, full_ids[:, n], hits, truth, off_map,
+                                                                  technique_ns)
             on = ~off_map
             on_truth = [t for t, o in zip(truth, on) if o]
             entry["oracle"] = r(oracle_bound(top1[on], on_truth))
             entry["oracle_correct"] = int(round(oracle_bound(top1[on], on_truth) * int(on.sum())))
             entry["mcnemar"] = significance.pairwise(correct)
             entry["ranking"] = sorted(results, key=lambda x: (-entry["rules"][x]["correct"], -entry["rules"][x]["auc_pr"], x))
+            entry["ranking_groups"] = ranking_groups(entry)
             entry["best_technique"] = best_techniques(entry["techniques"])
             entry["mcnemar_best"] = significance.against(correct, {t: technique_correct[t]
                                                                    for t in entry["best_technique"]["names"]})
@@ -149,15 +157,36 @@ def evaluate(table: BallotTable, rules: list[str], ks: list[int], tie_break: str
     return summary, rows
 
 
-ROW_FIELDS = ("frame", "stamp_ns", "k", "rule", "winner", "confidence", "correct", "ground_truth", "stage", "stage_winner",
-              "stage_confidence", "stage_correct", "probability")  # new columns go last: readers index the first seven
-ROW_DEFAULTS = {"stage": "none", "stage_winner": "", "stage_confidence": "", "stage_correct": "", "probability": ""}
+ROW_FIELDS = ("frame", "stamp_ns", "k", "rule", "reference_id", "confidence", "correct", "ground_truth", "stage",
+              "stage_reference_id", "stage_confidence", "stage_correct", "probability")  # new columns go last
+ROW_DEFAULTS = {"stage": "none", "stage_reference_id": "", "stage_confidence": "", "stage_correct": "", "probability": ""}
+
+
+def ranking_groups(entry: Mapping[str, Any]) -> list[list[str]]:
+    """The ranking's ties: runs of rules with equal correct matches, in the ranking's order."""
+    groups: list[list[str]] = []
+    for rule in entry["ranking"]:
+        if groups and entry["rules"][groups[-1][0]]["correct"] == entry["rules"][rule]["correct"]:
+            groups[-1].append(rule)
+        else:
+            groups.append([rule])
+    return groups
+
+
+def ranking_sentence(k: str, entry: Mapping[str, Any], positives: int) -> str:
+    """The ranking as summary.md states it: its criterion, ties as `a = b (97/111)`, McNemar's verdict."""
+    order = " > ".join(" = ".join(g) + f" ({entry['rules'][g[0]]['correct']}/{positives})"
+                       for g in entry.get("ranking_groups") or ranking_groups(entry))
+    return (f"Rules ordered by accuracy at K = {k}, then AUC-PR (equal correct matches are a tie, written =; the "
+            f"tables list a tie by AUC-PR): {order}. McNemar's test: {significance.verdict(entry['mcnemar'])}.")
 
 
 def write_report(out: Path, summary: dict[str, Any], rows: list[dict[str, Any]], extra: dict[str, Any] | None = None,
-                 writers: Mapping[str, Callable[[Path], None]] | None = None) -> Path:
+                 writers: Mapping[str, Callable[[Path], None]] | None = None,
+                 pose_figures: Callable[[Path, dict[str, Any]], list[str]] | None = None) -> Path:
     """Write report.json, decisions.csv, summary.md, figures and `writers`' files ({name: write(path)})
-    into `out` atomically (see `output`); returns the folder written. A failed write (a full disk) is an
+    into `out` atomically (see `output`); returns the folder written. `pose_figures(folder, report)` writes
+    the localisation section's figures (a posed run) and returns their names. A failed write (a full disk) is an
     EvaluationError naming `out`, the staging folder removed."""
     out = check_output(out)
     staging: Path | None = None
@@ -170,6 +199,8 @@ def write_report(out: Path, summary: dict[str, Any], rows: list[dict[str, Any]],
             writer.writeheader()
             writer.writerows(rows)
         figures = write_figures(staging, report) if report["has_ground_truth"] else []
+        if pose_figures is not None and "localisation" in report:
+            figures += pose_figures(staging, report)
         stages.write_figures(staging, report)  # the sequence, calibration and selection sections embed them
         (staging / "summary.md").write_text(markdown(report, figures))
         write_html(staging)
@@ -207,14 +238,21 @@ def markdown(report: dict[str, Any], figures: list[str]) -> str:
             lines += metrics_table("rule", {rule: entry["rules"][rule] for rule in entry["ranking"]})
             lines += off_map_markdown(k, entry, queries)
             positives = queries.get("on_map", report["frames"])
-            lines += ["", f"Best single technique: {best_sentence(entry['best_technique'], positives)}; oracle "
-                      f"bound (some technique's top-1 is correct): {entry['oracle']:.3f}. Rules from best to worst: "
-                      f"{' > '.join(entry['ranking'])}.", ""]
+            lines += ["", ranking_sentence(k, entry, positives) if entry["ranking"] else "No rules.", "",
+                      f"Best single technique: {best_sentence(entry['best_technique'], positives)}; oracle "
+                      f"bound (some technique's top-1 is correct): {entry['oracle']:.3f}.", ""]
             lines += metrics_table("technique", entry["techniques"])
-            lines += ["", "A technique's PR curve ranks its top-1 matches by its top-1 score.", ""]
+            lines += ["", f"A technique's PR curve ranks its top-1 matches by its top-1 score; its R@N is of its full "
+                      f"ballot, whatever K the rules vote on: the ballots hold {report['recall_depth']} ids, so R@N for "
+                      f"N = 1..{min(report['recall_depth'], RECALL_NS[-1])}"
+                      + (f" (none beyond N = {report['recall_depth']})." if report["recall_depth"] < RECALL_NS[-1] else ".")
+                      + f" A rule's R@N is of its fused ranking at K = {k}: it lists only the ids its K-long ballots "
+                      "hold, so past them it stops rising. EP: Extended Precision, (P_R0 + R_P100) / 2 (precision at "
+                      "the lowest recall, highest recall at 100% precision; Ferrarini et al., RA-L 2020).", ""]
             if entry["ranking"]:
                 lines += [f"### McNemar's test, K = {k}", ""] + significance.markdown(entry, entry["ranking"])
-            lines += [f"![{caption(name)}]({name})" for name in figures if name.endswith(f"_k{k}.png")] + [""]
+            lines += [f"![{caption(name)}]({name})" for name in figures
+                      if name.endswith(f"_k{k}.png") and kind_of(name) not in LOCALISATION] + [""]
         else:
             lines += ["| rule | mean confidence |", "| --- | ---: |"]
             lines += [f"| {rule} | {e['mean_confidence']:.3f} |" for rule, e in entry["rules"].items()] + [""]
@@ -230,8 +268,9 @@ def markdown(report: dict[str, Any], figures: list[str]) -> str:
         from vpr_voter.evaluation.localisation import markdown as localisation_markdown
 
         lines += localisation_markdown(report["localisation"])
+        lines += [f"![{caption(name)}]({name})" for name in figures if kind_of(name) in LOCALISATION] + [""]
     lines += stages.markdown(report)
-    lines += [f"![{name}]({name})" for name in figures if not any(name.endswith(f"_k{k}.png") for k in report["by_k"])]
+    lines += [f"![{caption(name)}]({name})" for name in figures if not any(name.endswith(f"_k{k}.png") for k in report["by_k"])]
     return "\n".join(lines) + "\n"
 
 
@@ -285,13 +324,15 @@ def damage_markdown(damage: Mapping[str, Any] | None) -> list[str]:
 
 
 def metrics_table(what: str, items: Mapping[str, Mapping[str, Any]]) -> list[str]:
-    """Markdown rows of correct, accuracy, AUC-PR, recall @ 100% precision and R@N of rules or techniques."""
-    lines = [f"| {what} | correct | accuracy | AUC-PR | recall @ 100% precision | R@1 | R@5 | R@10 |",
-             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    """Markdown rows of correct, accuracy, AUC-PR, EP, recall @ 100% precision and R@N of rules or techniques
+    ("–" where the ballots are not N deep)."""
+    lines = [f"| {what} | correct | accuracy | AUC-PR | EP | recall @ 100% precision | R@1 | R@5 | R@10 | R@25 |",
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for name, e in items.items():
         rn = e["recall_at_n"]
-        lines.append(f"| {name} | {e['correct']} | {e['accuracy']:.3f} | {e['auc_pr']:.3f} | "
-                     f"{e['recall_at_100_precision']:.3f} | {rn['1']:.3f} | {rn['5']:.3f} | {rn['10']:.3f} |")
+        recalls = " | ".join(f"{rn[n]:.3f}" if n in rn else "–" for n in ("1", "5", "10", "25"))
+        lines.append(f"| {name} | {e['correct']} | {e['accuracy']:.3f} | {e['auc_pr']:.3f} | {e['extended_precision']:.3f} | "
+                     f"{e['recall_at_100_precision']:.3f} | {recalls} |")
     return lines
 
 

@@ -13,7 +13,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from vpr_voter.evaluation.metrics import EXACT, EXACT_BELOW, mcnemar
+from vpr_voter.evaluation.metrics import ALPHAS, EXACT, EXACT_BELOW, mcnemar
 
 DIGITS = 6
 LEVELS = ("90%", "95%", "99%")
@@ -38,6 +38,21 @@ def pairwise(correct: Mapping[str, np.ndarray]) -> dict[str, dict[str, Any]]:
 def against(rules: Mapping[str, np.ndarray], techniques: Mapping[str, np.ndarray]) -> dict[str, dict[str, Any]]:
     """Cells "rule vs technique" of every rule against every technique given (the best ones)."""
     return {f"{rule} vs {t}": cell(rules[rule], techniques[t]) for rule in rules for t in techniques}
+
+
+def significant_pairs(cells: Mapping[str, Mapping[str, Any]], level: str = "95%") -> list[tuple[str, str]]:
+    """The unordered pairs ("a", "b"), a < b, whose cell "a vs b" (or "b vs a") is significant at `level`."""
+    return sorted({tuple(sorted(key.split(" vs "))) for key, c in cells.items() if c["significant"].get(level)})
+
+
+def verdict(cells: Mapping[str, Mapping[str, Any]], level: str = "95%") -> str:
+    """One line of what the cells' tests found at `level`: "no pair differs significantly at alpha 0.05", or
+    the pairs that do ("these pairs differ significantly at alpha 0.05: a and b, c and d; no other pair does")."""
+    alpha = f"alpha {ALPHAS[level]:g}"
+    pairs = significant_pairs(cells, level)
+    if not pairs:
+        return f"no pair differs significantly at {alpha}"
+    return f"these pairs differ significantly at {alpha}: " + ", ".join(f"{a} and {b}" for a, b in pairs) + "; no other pair does"
 
 
 def level(entry: Mapping[str, Any]) -> str:

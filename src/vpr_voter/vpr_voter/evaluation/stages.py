@@ -153,7 +153,7 @@ def run(args: argparse.Namespace, table: BallotTable, rules: list[str], ks: list
             stage, truth = runs.staged(rule, k, settings), table.truth
             for row in mine:
                 f = row["frame"]
-                row.update(stage=settings.sequence, stage_winner=int(stage.winners[f]), stage_confidence=r(stage.confidence[f]),
+                row.update(stage=settings.sequence, stage_reference_id=int(stage.winners[f]), stage_confidence=r(stage.confidence[f]),
                            stage_correct=int(int(stage.winners[f]) in truth[f]) if table.labelled[f] else "")
     probabilities: dict[tuple[str, int], np.ndarray] = {}
     if args.calibrate:
