@@ -29,6 +29,7 @@ and the cross-dataset radar.
 from __future__ import annotations
 
 import textwrap
+import weakref
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -53,6 +54,9 @@ def _pyplot():
     import matplotlib.pyplot as plt
 
     return plt
+
+
+_FIXED: "weakref.WeakSet" = weakref.WeakSet()  # figures laid out at fixed positions (`_panel_figure`)
 
 
 def _figure(figsize: tuple[float, float], constrained: bool = True):
@@ -202,7 +206,7 @@ def _panel_figure(groups: Sequence[tuple[str, list[str]]], width: float = 4.2, h
     the legends sit inside the axes); returns the figure and the axes."""
     rows, columns = _grid(len(groups))
     fig = _figure((width * columns, height * rows + 0.5), constrained=False)
-    fig.set_layout_engine("none")  # fixed axes: saved as laid out, not cropped
+    _FIXED.add(fig)  # fixed axes: saved as laid out, not cropped (one draw, not two)
     top = 1 - 0.5 / (height * rows + 0.5)
     fig.subplots_adjust(left=0.6 / (width * columns), right=1 - 0.15 / (width * columns), bottom=0.5 / (height * rows + 0.5),
                         top=top - 0.25 / (height * rows + 0.5), wspace=0.12, hspace=0.35)
@@ -460,9 +464,10 @@ def datasets_figure(cross: Mapping[str, Any], k: int | str):
 
 
 def save(fig, path: Path) -> None:
-    """Write `fig` as PNG: a figure with a layout engine (constrained, or "none": fixed axes) as laid out, any
-    other cropped to its artists."""
-    fig.savefig(path, dpi=DPI, bbox_inches=None if fig.get_layout_engine() is not None else "tight")
+    """Write `fig` as PNG: a figure with a layout engine (constrained) or fixed axes (`_panel_figure`) as laid
+    out, any other cropped to its artists (which draws it twice)."""
+    fixed = fig.get_layout_engine() is not None or fig in _FIXED
+    fig.savefig(path, dpi=DPI, bbox_inches=None if fixed else "tight")
     if fig.canvas.manager is not None:  # a pyplot figure (those of `_figure` are outside pyplot)
         _pyplot().close(fig)
 
