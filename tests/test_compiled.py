@@ -20,7 +20,7 @@ JIT_ONLY = pytest.mark.skipif(os.environ.get("NUMBA_DISABLE_JIT") == "1", reason
 # In a fresh process: warm the live voter's loops for a rule and its fallback, then list the rules whose
 # kernel this process compiled (a kernel loaded from the cache has no signature).
 VOTER = ("import sys; from vpr_voter.rules import RULES; from vpr_voter.voting import warm_up, vote; "
-         "warm_up(['plurality', 'schulze'], parallel=False); "
+         "warm_up(['plurality', 'schulze'], parallel=False, batch=False); "
          "vote('plurality', [([1, 2], [0.9, 0.1]), ([2], [0.5])], fallback_rule='schulze'); "
          "print(sorted(name for name, r in RULES.items() if r.kernel.signatures))")
 
@@ -61,6 +61,7 @@ def test_a_process_using_one_rule_and_its_fallback_compiles_no_other_rule(tmp_pa
     kernels = {name: r.kernel.py_func.__name__ for name, r in RULES.items()}
     assert {name for name, kernel in kernels.items() if kernel in held} == {"plurality", "schulze"}, held
     assert f"decide_frames__{decide.loop_name(('plurality', 'schulze'))}" in held
+    assert "padded_lengths" not in held  # the batch API's padding check: the live voter never calls it
     notices = [line for line in done.stderr.splitlines() if "compiling" in line]
     assert len(notices) == 1 and "plurality, schulze" in notices[0] and "about" in notices[0], done.stderr
 

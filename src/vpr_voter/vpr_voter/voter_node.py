@@ -74,7 +74,7 @@ class VoterNode(ManagedNode):
             self.beyond_calibration_seen = self.sequence_refused_seen = 0
             self.reported = {}
             compiled = warm_up(rules_to_compile([values["rule"]], values["fallback_rule"]), parallel=False,
-                               say=self.get_logger().info)  # it decides frame by frame
+                               say=self.get_logger().info, batch=False)  # it decides frame by frame
             stage = voting_settings(values).sequence
             if stage.enabled:  # the stage's kernels too, here rather than on the first frame
                 compiled[f"sequence {stage.sequence}"] = warm_up_sequence(stage)
@@ -132,7 +132,7 @@ class VoterNode(ManagedNode):
         if self.core is not None:
             values = self.effective(self.values)
             settings = voting_settings(values)
-            warm_up(rules_to_compile([settings.rule], settings.fallback_rule), parallel=False,
+            warm_up(rules_to_compile([settings.rule], settings.fallback_rule), parallel=False, batch=False,
                     say=self.get_logger().info)  # a rule switched at run time compiles now, saying so, not on a frame
             warm_up_sequence(settings.sequence)  # a stage switched on at run time compiles now, not on a frame
             changed = settings.min_confidence != self.core.settings.min_confidence

@@ -160,19 +160,21 @@ def rules_to_compile(rules: Iterable[str], fallback_rule: str | None = None) -> 
     return rules
 
 
-def warm_up(rules: Iterable[str], parallel: bool = True, say: Callable[[str], None] = on_stderr) -> dict[str, float]:
+def warm_up(rules: Iterable[str], parallel: bool = True, say: Callable[[str], None] = on_stderr,
+            batch: bool = True) -> dict[str, float]:
     """Compile (or load from numba's cache) the kernels of `rules` for both APIs, so that the first
     frame does not pay for it; the seconds each rule took. The rules not yet compiled in this process
     get one loop together (`decide`), which decides them from now on. `parallel=False` leaves out the
-    batch API's loop over every core (a third of the first compile), which the live voter, deciding
-    one frame at a time, never runs. When anything compiles, `say` gets one line saying so first."""
+    batch API's loop over every core (a third of the first compile), `batch=False` the batch API
+    altogether (its padding check too): the live voter, deciding one frame at a time, runs neither.
+    When anything compiles, `say` gets one line saying so first."""
     rules = list(dict.fromkeys(rules))
     for name in rules:
         get_rule(name)
     decide_together(rules)
     loops = list({id(_loops[name]): _loops[name] for name in rules}.values())
-    if not all(d.cached(parallel) for d in loops):
-        cost = COMPILE_S["first"] + COMPILE_S["rule"] * (len(rules) - 1) + COMPILE_S["parallel"] * parallel
+    if not all(d.cached(parallel and batch) for d in loops):
+        cost = COMPILE_S["first"] + COMPILE_S["rule"] * (len(rules) - 1) + COMPILE_S["parallel"] * (parallel and batch)
         say(compile_notice(f"the voting kernels for {', '.join(rules)}", cost))
     ids, scores = np.array([[[0, 1], [1, PAD]]]), np.array([[[1.0, 0.5], [0.7, 0.0]]])
     ballots = [(ids[0, 0], scores[0, 0]), (ids[0, 1, :1], scores[0, 1, :1])]
@@ -180,8 +182,9 @@ def warm_up(rules: Iterable[str], parallel: bool = True, say: Callable[[str], No
     for name in rules:
         start = time.perf_counter()
         vote(name, ballots)
-        vote_batch(name, ids, scores, parallel=False)
-        if parallel:
+        if batch:
+            vote_batch(name, ids, scores, parallel=False)
+        if batch and parallel:
             vote_batch(name, ids, scores)
         seconds[name] = time.perf_counter() - start
     return seconds
