@@ -60,12 +60,16 @@ def test_writes_one_ballot_per_technique_per_query_with_the_ground_truth(corrido
 def test_the_bag_evaluates_as_the_in_process_evaluator_computes_and_combines_with_other_ballots(tmp_path, corridor_sad_hog):
     from_bag = report(tmp_path, "bag", corridor_sad_hog, "--top-k", "5")["by_k"]["5"]
     in_process = report(tmp_path, "images", DATASET, "--techniques", "sad,hog", "--top-k", "5")["by_k"]["5"]
-    assert from_bag["techniques"] == in_process["techniques"]
     assert from_bag["rules"] == in_process["rules"]
+    for name, technique in in_process["techniques"].items():  # the bag's ballots hold 5 ids, the run's 25 (R@N's N)
+        bag = from_bag["techniques"][name]
+        assert {key: v for key, v in bag.items() if key != "recall_at_n"} == \
+               {key: v for key, v in technique.items() if key != "recall_at_n"}
+        assert {n: v for n, v in technique["recall_at_n"].items() if int(n) <= 5} == bag["recall_at_n"], name
     combined = report(tmp_path, "both", corridor_sad_hog, BALLOTS, "--top-k", "5")
     assert set(combined["techniques"]) == {"sad", "hog", "AMOSNet", "AlexNet_VPR", "CALC", "CoHOG", "HOG", "HybridNet",
                                            "NetVLAD", "RegionVLAD"}
-    assert combined["by_k"]["5"]["techniques"]["sad"] == in_process["techniques"]["sad"]
+    assert combined["by_k"]["5"]["techniques"]["sad"] == from_bag["techniques"]["sad"]
 
 
 def test_params_reach_the_technique(tmp_path, corridor_sad_hog):

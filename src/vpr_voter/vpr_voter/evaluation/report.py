@@ -109,8 +109,9 @@ def evaluate(table: BallotTable, rules: list[str], ks: list[int], tie_break: str
                                "queries": {"on_map": int(len(off_map) - off_map.sum()), "off_map": int(off_map.sum()),
                                            "without_ground_truth": int(len(frames) - len(measured))},
                                "fallback_rule": fallback_rule or "", "recall_depth": table.k, "by_k": {}}
-    technique_ns = [n for n in RECALL_NS if n <= table.k]
     full_ids = table.ids[frames][measured]  # every technique's full ballot: its recall@N whatever K
+    depths = (table.ids >= 0).sum(axis=2).max(axis=0, initial=0)  # per technique, its longest ballot
+    technique_ns = [[n for n in RECALL_NS if n <= depth] for depth in depths]  # (a bag of 5 ids and one of 20 mixed)
     rows = []
     for k in tqdm(ks, desc="K", disable=not progress, leave=False):
         ids, scores = table.top(k)
@@ -142,7 +143,7 @@ def evaluate(table: BallotTable, rules: list[str], ks: list[int], tie_break: str
                 winners, confidence = technique_decisions(ids[measured, n], scores[measured, n])
                 hits = technique_correct[technique] = correct_matches(winners, truth)
                 entry["techniques"][technique] = decision_figures(winners, confidence, full_ids[:, n], hits, truth, off_map,
-                                                                  technique_ns)
+                                                                  technique_ns[n])
             on = ~off_map
             on_truth = [t for t, o in zip(truth, on) if o]
             entry["oracle"] = r(oracle_bound(top1[on], on_truth))
