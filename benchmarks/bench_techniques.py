@@ -14,7 +14,13 @@ hybridnet), and their encode time is also given in CPU time. --device cuda runs 
 --torch-threads N sets torch's CPU threads (on a machine whose cores are busy, torch's default threads
 can wait far longer than they compute).
 
-    python benchmarks/bench_techniques.py [--techniques hog,sad,cohog,alexnet,netvlad,amosnet,hybridnet,calc,regionvlad]
+`model` (any TorchScript or ONNX network from a file) runs a ResNet-18-shaped network built here (the
+torchvision layout: a 7 x 7 stem, four stages of two basic blocks, 64 to 512 channels, global average
+pooling: 512 values; random weights) at 224 x 224, twice: scripted (model-ts, torch) and exported to ONNX
+(model-onnx, onnxruntime; skipped without onnxruntime and onnx). Its encode time is also given per image
+in batches of 16, as a map is described.
+
+    python benchmarks/bench_techniques.py [--techniques hog,sad,cohog,alexnet,netvlad,amosnet,hybridnet,calc,regionvlad,model]
                                           [--sizes 111,1000,10000] [--device cpu] [--torch-threads N]
 """
 from __future__ import annotations
@@ -74,6 +80,53 @@ def random_weights(name: str, folder: Path) -> dict[str, str]:
     return {"weights": str(path)}
 
 
+def resnet18():
+    """A ResNet-18-shaped descriptor network (torchvision's layout, random weights) in eval mode: (n, 512)."""
+    import torch.nn as nn
+
+    class Block(nn.Module):
+        def __init__(self, cin: int, cout: int, stride: int) -> None:
+            super().__init__()
+            self.body = nn.Sequential(nn.Conv2d(cin, cout, 3, stride, 1, bias=False), nn.BatchNorm2d(cout),
+                                      nn.ReLU(inplace=True), nn.Conv2d(cout, cout, 3, 1, 1, bias=False),
+                                      nn.BatchNorm2d(cout))
+            self.skip = (nn.Sequential(nn.Conv2d(cin, cout, 1, stride, bias=False), nn.BatchNorm2d(cout))
+                         if stride != 1 or cin != cout else nn.Identity())
+
+        def forward(self, x):
+            return (self.body(x) + self.skip(x)).relu()
+
+    stages, cin = [], 64
+    for cout, stride in ((64, 1), (128, 2), (256, 2), (512, 2)):
+        stages += [Block(cin, cout, stride), Block(cout, cout, 1)]
+        cin = cout
+    return nn.Sequential(nn.Conv2d(3, 64, 7, 2, 3, bias=False), nn.BatchNorm2d(64), nn.ReLU(inplace=True),
+                         nn.MaxPool2d(3, 2, 1), *stages, nn.AdaptiveAvgPool2d(1), nn.Flatten()).eval()
+
+
+def model_files(folder: Path) -> dict[str, dict[str, str]]:
+    """model-ts and model-onnx: the ResNet-18-shaped network scripted and exported (ONNX when onnx and
+    onnxruntime are installed), as the model technique's parameters."""
+    import warnings
+
+    import torch
+
+    net, out = resnet18(), {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # torch's notices that TorchScript and this exporter are deprecated
+        torch.jit.save(torch.jit.script(net), str(folder / "resnet18.pt"))
+        out["model-ts"] = {"model": str(folder / "resnet18.pt"), "input_size": [224, 224]}
+        try:
+            import onnxruntime  # noqa: F401
+
+            torch.onnx.export(net, (torch.rand(1, 3, 224, 224),), str(folder / "resnet18.onnx"), dynamo=False,
+                              input_names=["image"], dynamic_axes={"image": {0: "n"}})
+            out["model-onnx"] = {"model": str(folder / "resnet18.onnx"), "input_size": [224, 224]}
+        except (ImportError, torch.onnx.OnnxExporterError) as error:
+            print(f"model-onnx skipped: {error}")
+    return out
+
+
 def python_loop(query: np.ndarray, refs: np.ndarray) -> np.ndarray:
     """VPR-Bench style: one cosine similarity per reference in a Python loop."""
     out = np.empty(len(refs), np.float32)
@@ -93,9 +146,9 @@ def l1_loop(query: np.ndarray, refs: np.ndarray) -> np.ndarray:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--techniques", default="hog,sad,cohog,alexnet,netvlad,amosnet,hybridnet,calc,regionvlad")
+    parser.add_argument("--techniques", default="hog,sad,cohog,alexnet,netvlad,amosnet,hybridnet,calc,regionvlad,model")
     parser.add_argument("--sizes", default="111,1000,10000")
-    parser.add_argument("--device", default="cpu", help="the CNN techniques' torch device (cpu, cuda)")
+    parser.add_argument("--device", default="cpu", help="the CNN and model techniques' device (cpu, cuda)")
     parser.add_argument("--torch-threads", type=int, default=0,
                         help="torch's CPU threads (default: torch's choice; 1 keeps a busy machine's timings sane)")
     args = parser.parse_args()
@@ -110,10 +163,21 @@ def main() -> None:
     print(f"{'technique':<10} {'encode ms':>9} {'bytes/ref':>10} {'refs':>6} {'match ms':>10} {'sum ms':>9} {'max ms':>9} "
           f"{'m/sum':>9} {'m/max':>9} {'py loop ms':>10} {'match us/ref':>12}")
     with tempfile.TemporaryDirectory() as tmp:
-        for name in args.techniques.split(","):
-            extra = {**random_weights(name, Path(tmp)), "device": args.device} if name in CNNS else {}
-            technique = registry.create(name, **extra)
-            encode = best_of(lambda: technique.describe([query]), 3 if name in CNNS else 5)
+        names = [n for name in args.techniques.split(",")
+                 for n in ((name,) if name != "model" else ("model-ts", "model-onnx"))]
+        models = model_files(Path(tmp)) if "model-ts" in names else {}
+        for name in names:
+            if name.startswith("model-"):
+                if name not in models:
+                    continue
+                technique = registry.create("model", **models[name], device=args.device)
+                batch = best_of(lambda: technique.describe([query] * 16), 3) / 16
+                print(f"{name:<10} (encode: {batch * 1e3:.2f} ms per image in batches of 16; {technique.length} "
+                      f"values, {technique.kind} on {technique.network.runs_on})")
+            else:
+                extra = {**random_weights(name, Path(tmp)), "device": args.device} if name in CNNS else {}
+                technique = registry.create(name, **extra)
+            encode = best_of(lambda: technique.describe([query]), 3 if name in CNNS or name in models else 5)
             if name == "cohog":
                 encode += best_of(lambda: technique.goodness(query), 5)  # a query's region selection is part of it
             if name in CAFFE:  # CPU time too: on a machine whose cores are shared, wall time overstates it

@@ -54,6 +54,8 @@ DEPENDENCIES: dict[str, Dependency] = {
     "rosbags": Dependency("python3-rosbags-pip", "rosbags"),
     "torch": Dependency(None, "torch", "optional (the cnn extra); rosdep's python3-torch has no Ubuntu 24.04 "
                                        "(Jazzy) package and python3-pytorch-pip is PyPI's multi-GB CUDA build"),
+    "onnxruntime": Dependency(None, "onnxruntime", "optional (the onnx extra, the model technique's .onnx files); "
+                                                   "rosdistro has no onnxruntime key"),
     **{name: Dependency(name, None, ROS) for name in (
         "rclpy", "rcl_interfaces", "builtin_interfaces", "std_msgs", "sensor_msgs", "geometry_msgs",
         "diagnostic_msgs", "std_srvs", "lifecycle_msgs", "launch", "launch_ros", "ament_index_python", "vpr_msgs",

@@ -15,6 +15,7 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
   <!-- reads Caffe weights (vpr-weights, for the CNN techniques) -->
   <exec_depend>python3-protobuf</exec_depend>
   <!-- torch, for the alexnet and netvlad techniques only, is optional (the `cnn` extra: pip install torch,

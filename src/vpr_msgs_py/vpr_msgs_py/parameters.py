@@ -25,10 +25,26 @@ class ParameterError(ValueError):
     """A parameter value the node cannot use; the message names the parameter and what it accepts."""
 
 
+class Ints(tuple):
+    """The default of a list-of-integers parameter (its kind kept when empty), e.g. Ints((224, 224)) or Ints()."""
+
+    def __repr__(self) -> str:
+        return repr(list(self))
+
+
+class Floats(tuple):
+    """The default of a list-of-numbers parameter (its kind kept when empty), e.g. Floats((0.5, 0.5))."""
+
+    __repr__ = Ints.__repr__
+
+
+LIST_KINDS = {"str_list": str, "int_list": int, "float_list": float}  # kind -> the type of its items
+
+
 @dataclass(frozen=True)
 class Param:
     name: str
-    default: bool | int | float | str | tuple[str, ...]
+    default: bool | int | float | str | tuple[str, ...] | Ints | Floats
     description: str
     minimum: float | None = None
     maximum: float | None = None
@@ -42,7 +58,7 @@ class Param:
 
     @property
     def kind(self) -> str:
-        """bool, int, float, str or str_list."""
+        """bool, int, float, str, str_list, int_list (an `Ints` default) or float_list (a `Floats` default)."""
         if isinstance(self.default, bool):
             return "bool"
         if isinstance(self.default, int):
@@ -51,12 +67,14 @@ class Param:
             return "float"
         if isinstance(self.default, str):
             return "str"
-        return "str_list"
+        return "float_list" if isinstance(self.default, Floats) else "int_list" if isinstance(self.default, Ints) \
+            else "str_list"
 
     def accepts(self) -> str:
         """What values the parameter accepts, in words."""
         parts = [{"bool": "true or false", "int": "an integer", "float": "a number", "str": "a string",
-                  "str_list": "a list of strings, e.g. [a,b]"}[self.kind]]
+                  "str_list": "a list of strings, e.g. [a,b]", "int_list": "a list of integers, e.g. [224,224]",
+                  "float_list": "a list of numbers, e.g. [0.5,0.5,0.5]"}[self.kind]]
         if self.choices:
             parts = ["one of " + ", ".join(self.choices)]
         if self.minimum is not None and self.maximum is not None:
@@ -68,8 +86,8 @@ class Param:
         return " ".join(parts)
 
     def default_text(self) -> str:
-        if self.kind == "str_list":
-            return "[" + ",".join(self.default) + "]"  # type: ignore[arg-type]
+        if self.kind in LIST_KINDS:
+            return "[" + ",".join(map(str, self.default)) + "]"  # type: ignore[arg-type]
         if self.kind == "bool":
             return "true" if self.default else "false"
         return repr(self.default) if self.kind == "str" else _num(self.default)  # type: ignore[arg-type]
@@ -80,18 +98,24 @@ def _num(x: float) -> str:
 
 
 def check(param: Param, value: Any) -> Any:
-    """The value normalised to the parameter's type (int -> float, None -> [] for lists), or
-    ParameterError naming the parameter, the value and what it accepts."""
+    """The value normalised to the parameter's type (int -> float, also in a list of numbers; None -> [] for
+    lists; empty strings dropped from a list of strings), or ParameterError naming the parameter, the value
+    and what it accepts."""
     kind = param.kind
     if kind == "float" and isinstance(value, int) and not isinstance(value, bool):
         value = float(value)
-    if kind == "str_list":
-        value = [] if value is None else list(value)
-        if not all(isinstance(v, str) for v in value):
+    if kind in LIST_KINDS:
+        try:
+            value = [] if value is None else list(value)
+        except TypeError:  # a single value
+            raise ParameterError(f"parameter {param.name} must be {param.accepts()}, got {value!r}") from None
+        if kind == "float_list":
+            value = [float(v) if isinstance(v, int) and not isinstance(v, bool) else v for v in value]
+        if not all(isinstance(v, LIST_KINDS[kind]) and not isinstance(v, bool) for v in value):
             raise ParameterError(f"parameter {param.name} must be {param.accepts()}, got {value!r}")
-        value = [v for v in value if v]
+        value = [v for v in value if v] if kind == "str_list" else value
     ok = {"bool": isinstance(value, bool), "int": isinstance(value, int) and not isinstance(value, bool),
-          "float": isinstance(value, float), "str": isinstance(value, str), "str_list": True}[kind]
+          "float": isinstance(value, float), "str": isinstance(value, str)}.get(kind, True)
     if not ok:
         raise ParameterError(f"parameter {param.name} must be {param.accepts()}, got {value!r}")
     if param.choices and value not in param.choices:
@@ -145,7 +169,8 @@ def descriptor(param: Param) -> Any:
 
     types = {"bool": ParameterType.PARAMETER_BOOL, "int": ParameterType.PARAMETER_INTEGER,
              "float": ParameterType.PARAMETER_DOUBLE, "str": ParameterType.PARAMETER_STRING,
-             "str_list": ParameterType.PARAMETER_STRING_ARRAY}
+             "str_list": ParameterType.PARAMETER_STRING_ARRAY, "int_list": ParameterType.PARAMETER_INTEGER_ARRAY,
+             "float_list": ParameterType.PARAMETER_DOUBLE_ARRAY}
     d = ParameterDescriptor(name=param.name, type=types[param.kind], description=param.description,
                             additional_constraints=f"{param.accepts()}; {WHEN_TEXT[param.when]}",
                             read_only=param.when == "start")
@@ -196,18 +221,20 @@ def declare_table(node: Any, table: Sequence[Param], renamed: Mapping[str, str] 
         if given is not None:  # check (and coerce, e.g. an integer for a float) before rclpy sees it
             value = check(param, given.value)
             overrides[param.name] = Parameter(param.name, value=value)
-            empty_list = param.kind == "str_list" and not value
-        elif param.name in overrides and param.kind == "str_list":  # -p voters:=[] may parse as "not set"
+            empty_list = param.kind in LIST_KINDS and not value
+        elif param.name in overrides and param.kind in LIST_KINDS:  # -p voters:=[] may parse as "not set"
             empty_list = True
         if empty_list:  # rclpy types an empty list as a byte array: declare without it, then set it typed
             del overrides[param.name]
-        default = list(param.default) if param.kind == "str_list" else param.default
-        if param.kind == "str_list" and not default:
-            declared = node.declare_parameter(param.name, Parameter.Type.STRING_ARRAY, descriptor(param))
+        list_type = {"str_list": Parameter.Type.STRING_ARRAY, "int_list": Parameter.Type.INTEGER_ARRAY,
+                     "float_list": Parameter.Type.DOUBLE_ARRAY}.get(param.kind)
+        default = list(param.default) if list_type else param.default
+        if list_type and not default:
+            declared = node.declare_parameter(param.name, list_type, descriptor(param))
         else:
             declared = node.declare_parameter(param.name, default, descriptor(param))
         if empty_list and default:
-            node.set_parameters([Parameter(param.name, Parameter.Type.STRING_ARRAY, [])])
+            node.set_parameters([Parameter(param.name, list_type, [])])
             declared = node.get_parameter(param.name)
         values[param.name] = check(param, declared.value)
     return values

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from typing import Any, Callable
 
+from vpr_msgs_py.parameters import Floats, Ints
 from vpr_technique_nodes.technique import Technique, TechniqueError
 
 
@@ -56,6 +57,11 @@ def _regionvlad(**p):
     return RegionVlad(**p)
 
 
+def _model(**p):
+    from vpr_technique_nodes.model import Model
+    return Model(**p)
+
+
 # name -> (constructor, {parameter: default}) ; the defaults are the published configurations
 TECHNIQUES: dict[str, tuple[Callable[..., Technique], dict[str, Any]]] = {
     "hog": (_hog, {"size": 512, "block": 16, "stride": 8, "cell": 16, "bins": 9, "color": True}),
@@ -69,6 +75,9 @@ TECHNIQUES: dict[str, tuple[Callable[..., Technique], dict[str, Any]]] = {
     "hybridnet": (_hybridnet, {"weights": "", "device": "cpu", "width": 1}),
     "calc": (_calc, {"weights": "", "device": "cpu", "width": 1}),
     "regionvlad": (_regionvlad, {"weights": "", "vocabulary": "", "device": "cpu", "width": 1, "regions": 400, "words": 256}),
+    # any TorchScript or ONNX global-descriptor network; "", [] and 0: not set (the sidecar's, else the default)
+    "model": (_model, {"model": "", "input_size": Ints(), "resize": "", "mean": Floats(), "std": Floats(), "colour": "",
+                       "normalise": True, "batch": 0, "device": "cpu"}),
 }
 
 

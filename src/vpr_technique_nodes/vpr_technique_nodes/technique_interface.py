@@ -44,7 +44,7 @@ COMMON_PARAMETERS: tuple[Param, ...] = (
 
 # Technique parameters that name a file: read only, so that no node on the ROS domain can point a running
 # technique at another file (the map, `reference`, may be swapped by a lifecycle manager while unconfigured).
-FILE_PARAMETERS = ("weights", "matrix_path", "vocabulary")
+FILE_PARAMETERS = ("weights", "matrix_path", "vocabulary", "model")
 
 
 def own_parameters(technique: str) -> tuple[Param, ...]:

@@ -90,7 +90,8 @@ class TechniqueNode(ManagedNode):
                 cached = fit_cached(technique, refs.images, cache, warn=self.get_logger().warning)
                 self.get_logger().info(
                     f"{technique.name}: {len(refs.images)} references of '{self.reference_set}' "
-                    f"{'read from the cache' if cached else 'described'} in {time.perf_counter() - started:.2f} s")
+                    f"{'read from the cache' if cached else 'described'} in {time.perf_counter() - started:.2f} s"
+                    + (f"; {technique.summary}" if getattr(technique, "summary", "") else ""))  # model: length, SHA-256
         except (TechniqueError, NodeStartError, ValueError, OSError) as error:
             return self.fail_start(error)
         self.technique = technique

@@ -39,8 +39,14 @@ class TechniqueBallots:
 
 
 def _typed(technique: str, name: str, text: str, default: Any) -> Any:
-    """`text` as the type of the parameter's default; EvaluationError naming the expected form."""
+    """`text` as the type of the parameter's default (a list: comma-separated items, e.g. 224,224);
+    EvaluationError naming the expected form."""
+    from vpr_msgs_py.parameters import Floats, Ints
+
     try:
+        if isinstance(default, (tuple, list)):
+            item = int if isinstance(default, Ints) else float if isinstance(default, Floats) else str
+            return [item(x.strip()) for x in text.strip().strip("[]").split(",") if x.strip()]
         if isinstance(default, bool):
             lowered = text.strip().lower()
             if lowered not in ("true", "false", "1", "0", "yes", "no"):
@@ -51,7 +57,9 @@ def _typed(technique: str, name: str, text: str, default: Any) -> Any:
         if isinstance(default, float):
             return float(text)
     except ValueError:
-        kind = "true or false" if isinstance(default, bool) else f"a{'n integer' if isinstance(default, int) else ' number'}"
+        kind = ("a list of integers, e.g. 224,224" if isinstance(default, Ints) else
+                "a list of numbers, e.g. 0.5,0.5,0.5" if isinstance(default, Floats) else
+                "true or false" if isinstance(default, bool) else f"a{'n integer' if isinstance(default, int) else ' number'}")
         raise EvaluationError(f"--param {technique}.{name}={text}: {name} takes {kind} (default {default!r})") from None
     return text
 
