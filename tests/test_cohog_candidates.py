@@ -1,5 +1,6 @@
 """CoHOG's candidate pre-selection: M references chosen by in-place region matching, then matched
-convolutionally; M = 0 (the default) or M >= the map is the published technique, unchanged."""
+convolutionally; M = 0, M >= the map, or -1 (the default) on a map up to CANDIDATES_FROM references is the
+published technique, unchanged."""
 from __future__ import annotations
 
 import numpy as np
@@ -31,11 +32,26 @@ def fitted(descriptors, refs, **params) -> CoHog:
     return technique
 
 
-def test_candidates_default_to_every_reference_in_the_registry():
-    assert registry.TECHNIQUES["cohog"][1]["candidates"] == 0
-    assert registry.create("cohog").candidates == 0
-    with pytest.raises(TechniqueError, match="candidates -1"):
-        registry.create("cohog", candidates=-1)
+def test_candidates_default_to_auto_in_the_registry_and_below_its_size_every_reference_is_matched(corridor):
+    """Issue 26: -1 (auto) pre-selects AUTO_CANDIDATES above CANDIDATES_FROM references; the bundled maps
+    stay below it, so their ballots are the full search's."""
+    from vpr_technique_nodes import cohog
+
+    assert registry.TECHNIQUES["cohog"][1]["candidates"] == -1
+    assert registry.create("cohog").candidates == -1
+    with pytest.raises(TechniqueError, match="candidates -2"):
+        registry.create("cohog", candidates=-2)
+    refs, queries, descriptors = corridor
+    auto, full = fitted(descriptors, refs), fitted(descriptors, refs, candidates=0)
+    assert auto.preselected == 0 and full.preselected == 0
+    for image in queries:
+        a, b = auto.rank(Query(image), 10), full.rank(Query(image), 10)
+        assert a.ids.tolist() == b.ids.tolist() and np.array_equal(a.scores, b.scores)
+    large = CoHog()
+    large.references = np.zeros((cohog.CANDIDATES_FROM + 1, 1), np.float32)
+    assert large.preselected == cohog.AUTO_CANDIDATES
+    large.candidates = 0
+    assert large.preselected == 0
 
 
 def test_as_many_candidates_as_references_is_the_full_search(corridor):

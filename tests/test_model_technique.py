@@ -352,6 +352,21 @@ def test_the_node_declares_list_parameters_and_the_model_file_read_only():
         check(table["input_size"], [224.5, 224])
 
 
+def test_a_models_descriptors_feed_the_compact_path_of_every_dot_product_technique(tmp_path):
+    from vpr_technique_nodes.technique import Query
+
+    path = script(tiny(dims=16), tmp_path / "m.pt")
+    maps = images(12, seed=1)
+    full = registry.create("model", model=str(path), input_size=[24, 32])
+    compact = registry.create("model", model=str(path), input_size=[24, 32], dims=4)
+    assert full.dims == 0 and compact.dims == 4  # off by default: a network's descriptor as it is
+    full.fit(maps), compact.fit(maps)
+    assert full.references.shape == (12, 16) and compact.references.shape == (12, 4)
+    assert compact.references.dtype == np.int8 and compact.projection.source_dims == 16
+    ranking = compact.vote(Query(maps[3]), 3)
+    assert len(ranking.ids) == 3 and ranking.ids[0] == 3  # a map image finds itself
+
+
 def test_vpr_evaluate_param_takes_comma_separated_lists():
     from vpr_voter.evaluation.ballots import EvaluationError
     from vpr_voter.evaluation.compute import parse_params

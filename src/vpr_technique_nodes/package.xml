@@ -16,6 +16,9 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- the compact descriptors' PCA (scipy.linalg.eigh); a map bag's metadata (rosbags) -->
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
   <!-- reads Caffe weights (vpr-weights, for the CNN techniques) -->
   <exec_depend>python3-protobuf</exec_depend>
   <!-- torch, for the alexnet and netvlad techniques only, is optional (the `cnn` extra: pip install torch,

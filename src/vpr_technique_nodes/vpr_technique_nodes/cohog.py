@@ -12,8 +12,9 @@ Place Recognition Technique for Changing Environments", RA-L 2020) and run in VP
   product with any of the reference's regions (regions may match anywhere: "convolutional").
 Matching is vectorised over batches of references (one batched matrix product per batch).
 
-Candidate pre-selection (`candidates` = M > 0; 0, the default, matches every reference, as
-published): convolutional matching costs about 1 ms per reference, so a large map first keeps the M
+Candidate pre-selection (`candidates` = M > 0; 0 matches every reference, as published; -1, the
+default, is AUTO_CANDIDATES for maps of more than CANDIDATES_FROM references, else every one):
+convolutional matching costs about 1 ms per reference, so a large map first keeps the M
 references whose regions best match the query's selected regions *in place* (the mean dot product
 of each selected region with the reference's region at the same position: one matrix-vector
 product over the stored descriptors), and matches only those convolutionally. The ranking then
@@ -30,6 +31,8 @@ import numpy as np
 from vpr_technique_nodes.technique import Query, Ranking, Technique, TechniqueError, top_k, to_gray
 
 SIZE = 512
+CANDIDATES_FROM = 250  # candidates -1 (auto): maps of more references than this are pre-selected
+AUTO_CANDIDATES = 50  # the references pre-selected under candidates -1
 
 
 @lru_cache(maxsize=8)
@@ -101,13 +104,14 @@ class CoHog(Technique):
     cell: int = 16
     bins: int = 8
     entropy_threshold: float = 0.4
-    candidates: int = 0  # references pre-selected for matching (0: all)
+    candidates: int = -1  # references pre-selected for matching (0: all; -1: auto, see the module)
     batch: int = 32  # references matched per batched product
 
     def __post_init__(self) -> None:
         self.name = "cohog"
-        if self.candidates < 0:
-            raise TechniqueError(f"cohog: candidates {self.candidates} must be 0 (every reference) or a count of references")
+        if self.candidates < -1:
+            raise TechniqueError(f"cohog: candidates {self.candidates} must be -1 (auto), 0 (every reference) or a "
+                                 "count of references")
 
     def parameters(self) -> dict[str, Any]:
         return {"cell": self.cell, "bins": self.bins}
@@ -153,11 +157,18 @@ class CoHog(Technique):
         depth = 4 * self.bins
         masked = (query_regions.reshape(-1, depth) * good[:, None]).ravel()  # unselected regions count 0
         aligned = self.references @ masked.astype(np.float32)
-        return top_k(aligned, self.candidates).ids.astype(np.intp)
+        return top_k(aligned, self.preselected or self.reference_count).ids.astype(np.intp)
+
+    @property
+    def preselected(self) -> int:
+        """The references pre-selected for the map as fitted (0: every one)."""
+        if self.candidates == -1:
+            return AUTO_CANDIDATES if self.reference_count > CANDIDATES_FROM else 0
+        return self.candidates
 
     def rank(self, query: Query, k: int) -> Ranking:
         regions, good = self.describe([query.image])[0], self.goodness(query.image)
-        if not self.candidates or self.candidates >= self.reference_count:
+        if not self.preselected or self.preselected >= self.reference_count:
             return top_k(self.match(regions, good), k)
         among = np.sort(self.preselect(regions, good))  # by id, so equal scores rank the lower id first
         found = top_k(self.match(regions, good, among), k)

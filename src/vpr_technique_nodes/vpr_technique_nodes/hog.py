@@ -6,6 +6,7 @@ VPR-Bench ran it on the colour images as cv2.imread gives them, so `color` (defa
 three channels: OpenCV then takes, at each pixel, the gradient of the channel where it is strongest.
 On Corridor this reproduces VPR-Bench's HOG matrix (r = 0.996), where gray input gives r = 0.949.
 (Dalal & Triggs, CVPR 2005; as used in VPR-Bench, Zaffar et al., IJCV 2021.)
+A large map stores compact descriptors (`dims`, see `technique` and `compact`).
 """
 from __future__ import annotations
 
@@ -30,6 +31,7 @@ class Hog(Technique):
         import cv2
 
         self.name = "hog"
+        self.describe_threads = 2  # OpenCV's HOG releases the GIL: `fit` describes two chunks at once
         self._hog = cv2.HOGDescriptor((self.size, self.size), (self.block, self.block),
                                       (self.stride, self.stride), (self.cell, self.cell), self.bins)
 

@@ -64,8 +64,9 @@ def _model(**p):
 
 # name -> (constructor, {parameter: default}) ; the defaults are the published configurations
 TECHNIQUES: dict[str, tuple[Callable[..., Technique], dict[str, Any]]] = {
-    "hog": (_hog, {"size": 512, "block": 16, "stride": 8, "cell": 16, "bins": 9, "color": True}),
-    "cohog": (_cohog, {"cell": 16, "bins": 8, "entropy_threshold": 0.4, "candidates": 0}),  # candidates 0: all
+    "hog": (_hog, {"size": 512, "block": 16, "stride": 8, "cell": 16, "bins": 9, "color": True, "dims": -1,
+                   "rerank": 0}),  # dims -1: compact above technique.COMPACT_FROM references
+    "cohog": (_cohog, {"cell": 16, "bins": 8, "entropy_threshold": 0.4, "candidates": -1}),  # 0: all; -1: auto
     "sad": (_sad, {"width": 32, "height": 24, "patch": 8}),
     "precomputed": (_precomputed, {"matrix_path": "", "label": "precomputed", "cycle": False}),
     "alexnet": (_alexnet, {"weights": "", "device": "cpu", "width": 1}),
@@ -77,7 +78,8 @@ TECHNIQUES: dict[str, tuple[Callable[..., Technique], dict[str, Any]]] = {
     "regionvlad": (_regionvlad, {"weights": "", "vocabulary": "", "device": "cpu", "width": 1, "regions": 400, "words": 256}),
     # any TorchScript or ONNX global-descriptor network; "", [] and 0: not set (the sidecar's, else the default)
     "model": (_model, {"model": "", "input_size": Ints(), "resize": "", "mean": Floats(), "std": Floats(), "colour": "",
-                       "normalise": True, "batch": 0, "device": "cpu"}),
+                       "normalise": True, "batch": 0, "device": "cpu", "dims": 0, "rerank": 0}),  # dims 0: a network's
+    # descriptor as it is (learnt compact already); dims:=N projects a long one, as for hog
 }
 
 

@@ -36,7 +36,7 @@ from vpr_msgs_py.parameters import ParameterError
 from vpr_msgs_py.stamps import stamp_to_ns
 from vpr_technique_nodes import registry
 from vpr_technique_nodes.frame_queue import FrameQueue
-from vpr_technique_nodes.technique import Query, TechniqueError
+from vpr_technique_nodes.technique import DESCRIBE_CHUNK, Query, TechniqueError
 from vpr_technique_nodes.technique_interface import (COMPRESSED_IMAGE_TOPIC, IMAGE_TOPIC, RELIABLE_IMAGE_DEPTH,
                                                      help_epilog, technique_parameters)
 
@@ -45,6 +45,7 @@ BALLOT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 IMAGE_QOS = {"sensor_data": qos_profile_sensor_data,
              "reliable": QoSProfile(depth=RELIABLE_IMAGE_DEPTH, reliability=ReliabilityPolicy.RELIABLE)}
 FRAME_COUNTS = ("received", "answered", "featureless", "skipped", "failed")
+PROGRESS_FROM = 2000  # references from which configure logs its progress
 
 
 def parameter_table(overrides: dict[str, Any]) -> tuple:
@@ -81,13 +82,14 @@ class TechniqueNode(ManagedNode):
                 self.reference_set = v["reference_set"] or "precomputed"
             else:
                 from vpr_technique_nodes.cache import fit_cached
-                from vpr_technique_nodes.reference import load_reference
+                from vpr_technique_nodes.reference import open_reference
 
-                refs = load_reference(v["reference"], v["reference_set"])
+                refs = open_reference(v["reference"], v["reference_set"])
                 self.reference_set = refs.name
                 started = time.perf_counter()
                 cache = {"": None, "none": ""}.get(v["cache_dir"], v["cache_dir"])
-                cached = fit_cached(technique, refs.images, cache, warn=self.get_logger().warning)
+                cached = fit_cached(technique, refs.images, cache, warn=self.get_logger().warning,
+                                    identity=refs.identity, progress=self.described)
                 self.get_logger().info(
                     f"{technique.name}: {len(refs.images)} references of '{self.reference_set}' "
                     f"{'read from the cache' if cached else 'described'} in {time.perf_counter() - started:.2f} s"
@@ -104,6 +106,11 @@ class TechniqueNode(ManagedNode):
         self.worker.start()
         self.configured = True
         return TransitionCallbackReturn.SUCCESS
+
+    def described(self, done: int, total: int) -> None:
+        """A log line at each tenth of a large map described (configure's progress)."""
+        if total >= PROGRESS_FROM and done * 10 // total > (done - DESCRIBE_CHUNK) * 10 // total:
+            self.get_logger().info(f"described {done} of {total} references ({100 * done // total} %)")
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         v = self.values
