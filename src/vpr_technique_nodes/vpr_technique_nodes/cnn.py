@@ -30,7 +30,8 @@ VGG16_CONV = [64, 64, "M", 128, 128, "M", 256, 256, 256, "M", 512, 512, 512, "M"
 
 # One line, printed by tools/bootstrap when it leaves torch out and raised by the techniques without it.
 TORCH_MISSING = (
-    "CNN techniques (alexnet, netvlad, amosnet, hybridnet, calc, regionvlad) are off: torch is not installed; "
+    "CNN techniques (alexnet, netvlad, amosnet, hybridnet, calc, regionvlad; model's TorchScript files) are off: "
+    "torch is not installed; "
     "for the CPU build run "
     "`PIP_EXTRA_INDEX_URL=https://download.pytorch.org/whl/cpu make bootstrap CNN=1`, "
     "on a GPU machine `.venv/bin/pip install torch==2.13.0` (PyPI's CUDA build)"
