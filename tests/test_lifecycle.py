@@ -212,3 +212,20 @@ def test_an_empty_list_at_start_is_an_empty_list(graph):
         assert graph.procs["voter"].poll() is None and "Traceback" not in graph.log("voter"), graph.log("voter")
     finally:
         recorder.close()
+
+
+def test_run_time_integer_lists_for_lists_of_numbers_become_floats():
+    """A model's `mean` set at run time as [0, 0, 0] (ros2 param set's integers) is taken as at start."""
+    from types import SimpleNamespace
+
+    from rclpy.parameter import Parameter
+
+    from vpr_msgs_py.managed_node import ManagedNode
+    from vpr_msgs_py.parameters import Floats, Ints, Param
+
+    table = {"mean": Param("mean", Floats(), "means"), "input_size": Param("input_size", Ints(), "sizes")}
+    mean, size = ManagedNode._coerce_parameters(SimpleNamespace(table=table), [
+        Parameter("mean", Parameter.Type.INTEGER_ARRAY, [0, 1, 0]),
+        Parameter("input_size", Parameter.Type.INTEGER_ARRAY, [224, 224])])
+    assert mean.type_ == Parameter.Type.DOUBLE_ARRAY and list(mean.value) == [0.0, 1.0, 0.0]
+    assert size.type_ == Parameter.Type.INTEGER_ARRAY and list(size.value) == [224, 224]

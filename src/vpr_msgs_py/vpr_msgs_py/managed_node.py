@@ -105,12 +105,15 @@ class ManagedNode(LifecycleNode):
         return LifecycleNode._LifecycleNodeMixin__change_state(self, transition_id)  # type: ignore[attr-defined]
 
     def _coerce_parameters(self, params: list[Parameter]) -> list[Parameter]:
-        """Integers given for float parameters become floats before rclpy checks their type."""
+        """Integers given for float parameters (and integer lists for lists of numbers) become floats before
+        rclpy checks their type."""
         coerced = []
         for p in params:
             param = self.table.get(p.name)
             if (param is not None and param.kind == "float" and p.type_ == Parameter.Type.INTEGER):
                 p = Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+            elif param is not None and param.kind == "float_list" and p.type_ == Parameter.Type.INTEGER_ARRAY:
+                p = Parameter(p.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in p.value])
             coerced.append(p)
         return coerced
 
