@@ -208,3 +208,17 @@ def test_two_threads_describe_a_bag_map_read_in_one_pass(tmp_path, monkeypatch):
     lazy.fit(open_reference(bag).images)
     eager.fit(load_reference(bag).images)
     assert np.array_equal(lazy.references, eager.references) and np.array_equal(lazy.scales, eager.scales)
+
+
+def test_a_large_map_is_matched_by_two_threads_to_the_same_scores(monkeypatch):
+    from vpr_technique_nodes import compact
+
+    rng = np.random.default_rng(5)
+    rows = rng.integers(-127, 128, (compact.PARALLEL_FROM + 3 * compact.BLOCK + 7, 16), dtype=np.int8)
+    scales, queries = rng.random(len(rows)).astype(np.float32), rng.random((3, 16)).astype(np.float32)
+    monkeypatch.setattr(compact, "MATCH_THREADS", 1)
+    alone = compact.similarity(queries, rows, scales)
+    monkeypatch.setattr(compact, "MATCH_THREADS", 2)
+    assert np.array_equal(compact.similarity(queries, rows, scales), alone)
+    expected = (rows.astype(np.float64) @ queries.T.astype(np.float64)).T * scales / 127
+    assert np.allclose(alone, expected, rtol=1e-5, atol=1e-4)

@@ -84,6 +84,8 @@ def image_order(names: Iterable[str]) -> tuple[list[str], bool]:
     if not all(numbers):
         return sorted(names), False
     last = [found[-1] for found in numbers]
+    if not any("." in n for n in last):  # integers only: the two orders are one (a 100,000-image map sorts once)
+        return [name for _, name in sorted((int(n), name) for n, name in zip(last, names))], True
     by_decimal = [name for _, name in sorted((Decimal(n), name) for n, name in zip(last, names))]
     by_stamp = [name for _, name in sorted((tuple(int(p) for p in n.split(".")) + (0,), name)
                                            for n, name in zip(last, names))]

@@ -17,13 +17,18 @@ block (`similarity`); the query side stays float32. The projection is part of th
 """
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 SAMPLE = 2048  # references the basis is learnt from (evenly spaced over the map; all of a smaller map)
 WHITEN_FLOOR = 1e-2  # eigenvalues are floored at this fraction of the largest before whitening
 BLOCK = 1024  # reference rows cast to float32 at once by `similarity` (stays in the CPU cache)
+PARALLEL_FROM = 16 * BLOCK  # maps of more rows than this are matched by MATCH_THREADS threads
+MATCH_THREADS = min(2, os.cpu_count() or 1)
 
 
 @dataclass(frozen=True, eq=False)
@@ -92,14 +97,31 @@ def encode(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.rint(y / safe * 127).astype(np.int8), scale
 
 
-def similarity(queries: np.ndarray, rows: np.ndarray, scales: np.ndarray) -> np.ndarray:
-    """(q, n) dot products of (q, k) float32 projected queries with the int8-encoded map."""
-    out = np.empty((len(queries), len(rows)), np.float32)
-    queries_t = np.ascontiguousarray(np.asarray(queries, np.float32).T)
-    block = np.empty((min(BLOCK, len(rows)), rows.shape[1]), np.float32)
-    for start in range(0, len(rows), BLOCK):
-        part = rows[start : start + BLOCK]
+def _match_rows(queries_t: np.ndarray, rows: np.ndarray, out: np.ndarray, low: int, high: int) -> None:
+    """out[:, low:high] = rows[low:high] . queries, cast to float32 a block at a time."""
+    block = np.empty((min(BLOCK, high - low), rows.shape[1]), np.float32)
+    for start in range(low, high, BLOCK):
+        part = rows[start : min(start + BLOCK, high)]
         np.copyto(block[: len(part)], part, casting="unsafe")
         out[:, start : start + len(part)] = (block[: len(part)] @ queries_t).T
+
+
+@lru_cache(maxsize=1)
+def _pool() -> ThreadPoolExecutor:
+    return ThreadPoolExecutor(max_workers=MATCH_THREADS, thread_name_prefix="compact-match")
+
+
+def similarity(queries: np.ndarray, rows: np.ndarray, scales: np.ndarray) -> np.ndarray:
+    """(q, n) dot products of (q, k) float32 projected queries with the int8-encoded map; a map of more
+    than PARALLEL_FROM rows is split between MATCH_THREADS threads (numpy's cast and product release the GIL)."""
+    out = np.empty((len(queries), len(rows)), np.float32)
+    queries_t = np.ascontiguousarray(np.asarray(queries, np.float32).T)
+    n = len(rows)
+    if n <= PARALLEL_FROM or MATCH_THREADS < 2:
+        _match_rows(queries_t, rows, out, 0, n)
+    else:
+        bounds = np.linspace(0, n, MATCH_THREADS + 1).astype(int)
+        for done in [_pool().submit(_match_rows, queries_t, rows, out, int(a), int(b)) for a, b in zip(bounds, bounds[1:])]:
+            done.result()
     out *= scales / np.float32(127)
     return out

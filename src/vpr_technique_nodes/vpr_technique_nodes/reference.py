@@ -7,6 +7,7 @@ metadata); for a folder, its resolved path and its images' names, sizes and mtim
 """
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,15 +33,16 @@ class ReferenceSet:
     identity: dict[str, Any] | None = None  # what the map's descriptor cache is keyed by (see the module)
 
 
-def _files(paths: list[Path]) -> list[list]:
-    return [[p.name, (st := p.stat()).st_size, st.st_mtime_ns] for p in paths]
+def _files(paths: Sequence[str | Path]) -> list[list]:
+    """[name, size, mtime_ns] of each file (os.stat on plain strings: a 100,000-image folder in under a second)."""
+    return [[os.path.basename(f := os.fspath(p)), (st := os.stat(f)).st_size, st.st_mtime_ns] for p in paths]
 
 
 class LazyImages(Sequence):
     """A map's images by reference id, decoded on access; a run of slices in order (as `fit` reads them)
     reads a bag once. `take(ids)` decodes only those."""
 
-    def __init__(self, count: int, folder: list[Path] | None = None, bag: Path | None = None) -> None:
+    def __init__(self, count: int, folder: Sequence[str | Path] | None = None, bag: Path | None = None) -> None:
         self.count, self.folder, self.bag = count, folder, bag
         self._stream: Any = None
         self._next = 0
@@ -54,7 +56,7 @@ class LazyImages(Sequence):
         """Whether slices must be taken in order by one thread (a bag read in one pass)."""
         return self.bag is not None
 
-    def _read(self, path: Path) -> np.ndarray:
+    def _read(self, path: str | Path) -> np.ndarray:
         import cv2
 
         image = cv2.imread(str(path), cv2.IMREAD_COLOR)
@@ -160,7 +162,7 @@ def open_reference(source: str | Path, name: str = "") -> ReferenceSet:
         raise TechniqueError(f"reference folder {path}: {error}") from error
     if not names:
         raise TechniqueError(f"reference folder {path} holds no images ({', '.join(IMAGE_SUFFIXES)})")
-    files = [path / n for n in names]
+    files = [os.path.join(path, n) for n in names]  # strings: Path objects cost seconds at 100,000 images
     identity = {"folder": str(path.resolve()), "files": _files(files)}
     return ReferenceSet(name or f"{path.parent.name}/{path.name}", LazyImages(len(files), folder=files),
                         [None] * len(files), identity)
