@@ -130,3 +130,29 @@ def test_captions_name_each_figure():
     radar = figures.caption("radar_k5.png")
     assert radar.startswith("Performance bounds") and ", K = 5. Read: " in radar and "\n" not in radar  # what, how to read
     assert figures.caption("other.png") == "other.png"
+
+
+def test_a_cropped_figure_is_cut_from_one_draw_as_savefig_would_crop_it(tmp_path, monkeypatch):
+    """save() crops the drawn canvas to the artists (one draw); savefig(bbox_inches="tight") draws twice. Both
+    give the same picture size, and a figure with an artist beyond the canvas falls back to savefig."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    correct = {"plurality": 96, "borda": 99, "condorcet": 101, "contingent": 96, "irv": 97}
+    draws = []
+    original = FigureCanvasAgg.draw
+    monkeypatch.setattr(FigureCanvasAgg, "draw", lambda self, *a, **k: (draws.append(1), original(self, *a, **k))[1])
+    figures.save(figures.radar(entry_of(correct, best=100, oracle=109), 111, 5), tmp_path / "one.png")
+    assert len(draws) == 1
+    fig = figures.radar(entry_of(correct, best=100, oracle=109), 111, 5)
+    fig.savefig(tmp_path / "tight.png", dpi=figures.DPI, bbox_inches="tight", pad_inches=figures.CROP_PAD_INCHES)
+    ours, tight = plt.imread(tmp_path / "one.png"), plt.imread(tmp_path / "tight.png")
+    assert abs(ours.shape[0] - tight.shape[0]) <= 2 and abs(ours.shape[1] - tight.shape[1]) <= 2
+    assert ours.std() > 0.05  # a picture, not a blank crop
+    plt.close(fig)
+
+    fig = figures._figure((3, 2), constrained=False)
+    fig.subplots().plot([0, 1])
+    fig.text(0.5, -0.5, "below the canvas")
+    draws.clear()
+    figures.save(fig, tmp_path / "beyond.png")
+    assert len(draws) >= 2 and plt.imread(tmp_path / "beyond.png").shape[0] > 2 * figures.DPI  # taller: cropped by savefig

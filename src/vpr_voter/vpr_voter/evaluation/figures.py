@@ -172,7 +172,8 @@ def radar(entry: Mapping[str, Any], frames: int, k: int | str, title: str = ""):
     outliers = low_outliers(values)
     floor = radius_floor([v for i, v in enumerate(values) if i not in outliers] + [best["correct"], oracle], top)
     drawn = [max(v, floor) for v in values]  # an outlier sits at the centre; its label gives its count
-    fig = _figure((7.2, 6.4), constrained=False)
+    fig = _figure((7.2, 6.9), constrained=False)
+    fig.subplots_adjust(bottom=1.2 / 6.9, top=1 - 0.77 / 6.9)  # room on the canvas for the legend below the rim
     colours = [rule_colour(x) for x in rules]
     ax, angles = _radar_axes(fig, [f"{x}\n{v}" for x, v in zip(rules, values)], floor, top, colours)
     closed = np.r_[angles, angles[:1]]
@@ -302,13 +303,22 @@ def mcnemar_figure(entry: Mapping[str, Any], k: int | str, title: str = ""):
     limit = max(float(finite.max()) if len(finite) else 0.0, 2.6)
     n_rows, n_cols = len(rows), len(columns)
     size = 8 if n_cols <= 8 else 7 if n_cols <= 14 else 6.5
-    fig = _figure((2.6 + 0.62 * n_cols, 1.9 + 0.42 * n_rows), constrained=False)
+    best = columns[n_rows:]
+    labels = [c + " (technique)" if c in best else c for c in columns]
+    # margins in inches, generous so that every label lies on the canvas (saved from one draw, then cropped):
+    # a label character takes about 0.6 em (DejaVu Sans), the 45-degree column labels 0.71 of their length
+    char = 0.6 * (size + 1) / 72
+    left, right, top = 0.3 + char * max(map(len, rows)), 0.9, 0.55
+    width = left + 0.62 * n_cols + 0.6 + right
+    legend = textwrap.wrap(significance.LEGEND, max(60, int(13 * (width - left))))
+    bottom = 0.35 + 0.71 * char * max(map(len, labels)) + 0.15 + len(legend) * 7 * 1.35 / 72
+    height = bottom + 0.42 * n_rows + 0.4 + top
+    fig = _figure((width, height), constrained=False)
+    fig.subplots_adjust(left=left / width, right=1 - right / width, bottom=bottom / height, top=1 - top / height)
     ax = fig.subplots()
     cmap = colormaps["RdBu"].with_extremes(bad="0.92")
     image = ax.imshow(np.ma.masked_invalid(z), cmap=cmap, vmin=-limit, vmax=limit, aspect="auto")
-    best = columns[n_rows:]
-    ax.set_xticks(range(n_cols), [c + " (technique)" if c in best else c for c in columns], rotation=45, ha="right",
-                  fontsize=size + 1)
+    ax.set_xticks(range(n_cols), labels, rotation=45, ha="right", fontsize=size + 1)
     ax.set_yticks(range(n_rows), rows, fontsize=size + 1)
     for i, row in enumerate(cells):
         for j, c in enumerate(row):
@@ -324,8 +334,7 @@ def mcnemar_figure(entry: Mapping[str, Any], k: int | str, title: str = ""):
     fig.colorbar(image, label="McNemar Z (row vs column)", fraction=0.035, pad=0.02)
     ax.set_title((title + ": " if title else "") + f"Pairwise McNemar Z, K = {k}; framed: significant at 95%",
                  fontsize=10)
-    width = max(60, int(14 * fig.get_size_inches()[0]))
-    ax.set_xlabel("\n".join(textwrap.wrap(significance.LEGEND, width)), fontsize=7, loc="left")
+    ax.set_xlabel("\n".join(legend), fontsize=7, loc="left")
     return fig
 
 
@@ -463,13 +472,38 @@ def datasets_figure(cross: Mapping[str, Any], k: int | str):
     return fig
 
 
+CROP_PAD_INCHES = 0.1  # white margin kept around the artists of a cropped figure (savefig's pad_inches)
+
+
 def save(fig, path: Path) -> None:
-    """Write `fig` as PNG: a figure with a layout engine (constrained) or fixed axes (`_panel_figure`) as laid
-    out, any other cropped to its artists (which draws it twice)."""
+    """Write `fig` as PNG at `DPI`: a figure with a layout engine (constrained) or fixed axes
+    (`_panel_figure`) as laid out; any other cropped to its artists plus `CROP_PAD_INCHES`. The crop is cut
+    from the one drawn canvas when the artists lie on it; artists beyond the canvas (a legend below the
+    figure) make savefig draw it again on a larger one."""
     fixed = fig.get_layout_engine() is not None or fig in _FIXED
-    fig.savefig(path, dpi=DPI, bbox_inches=None if fixed else "tight")
+    if fixed or not _save_cropped(fig, path):
+        fig.savefig(path, dpi=DPI, bbox_inches=None if fixed else "tight")
     if fig.canvas.manager is not None:  # a pyplot figure (those of `_figure` are outside pyplot)
         _pyplot().close(fig)
+
+
+def _save_cropped(fig, path: Path) -> bool:
+    """Draw `fig` once and write the part of the canvas holding its artists; False (nothing written) when
+    some artist lies beyond the canvas."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.image import imsave
+
+    canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
+    fig.set_dpi(DPI)
+    canvas.draw()
+    box = fig.get_tightbbox(canvas.get_renderer()).padded(CROP_PAD_INCHES).transformed(fig.dpi_scale_trans)
+    pixels = np.asarray(canvas.buffer_rgba())
+    height, width = pixels.shape[:2]
+    x0, y0, x1, y1 = (int(round(v)) for v in box.extents)
+    if x0 < 0 or y0 < 0 or x1 > width or y1 > height:
+        return False
+    imsave(path, pixels[height - y1:height - y0, x0:x1], format="png", dpi=DPI)
+    return True
 
 
 CAPTIONS = {"radar": ("Performance bounds: correct matches of each rule, the best technique and the oracle",
