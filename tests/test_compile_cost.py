@@ -29,6 +29,7 @@ COMPILED = ("import json; from numba.core import event; names = []\n"
 
 
 @JIT_ONLY
+@pytest.mark.extended  # a cold compile in a fresh process: about 16 s
 def test_the_voters_loop_compiles_no_generic_sort_and_the_frame_once(tmp_path):
     """Before: numba's np.sort (ballot_problem) and argsort(kind="mergesort") (relabel, rank) compiled, about 5 s
     of the voter's start, and the frame's code compiled twice (decide_frame, then again linked into the loop)."""

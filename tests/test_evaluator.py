@@ -76,6 +76,7 @@ def test_the_same_inputs_give_byte_identical_json(tmp_path):
     assert (tmp_path / "a/report/report.json").read_bytes() == (tmp_path / "b/report/report.json").read_bytes()
 
 
+@pytest.mark.extended  # every rule at every K: about 16 s
 def test_sweep_reports_every_rule_at_every_k_with_all_outputs(tmp_path):
     report = run(tmp_path, BALLOTS, "--top-k", "1,5,10,20", "--rules", "all")
     assert sorted(report["by_k"], key=int) == ["1", "5", "10", "20"]

@@ -416,6 +416,7 @@ def test_launch_file_namespace_and_ros2_bag_play(monkeypatch, campus):
 
 @pytest.mark.ros
 @pytest.mark.slow
+@pytest.mark.extended  # two whole ensembles: about 27 s
 def test_two_ensembles_under_two_namespaces_each_decide_their_own_frames(tmp_path, ros_env, in_domain):
     """vpr-launch --namespace /robot1 and /robot2 at once: each robot's ballots and matches stay under its
     namespace (its own technique's ballots, each frame once), and nothing is published at the root."""

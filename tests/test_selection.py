@@ -220,6 +220,7 @@ def test_too_many_techniques_are_refused():
 
 
 @pytest.mark.slow
+@pytest.mark.extended  # a selection over every subset: about 11 s
 def test_select_writes_the_voters_parameters_and_a_selection_section(tmp_path):
     from vpr_voter.evaluation.cli import main
 

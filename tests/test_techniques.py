@@ -38,6 +38,7 @@ def agreement(name: str) -> tuple[float, float, float]:
 
 
 @pytest.mark.slow
+@pytest.mark.extended  # CoHOG over all of Corridor: about 30 s
 def test_cohog_agrees_with_vpr_bench():
     r, ours, theirs = agreement("cohog")
     assert theirs == pytest.approx(0.622, abs=1e-3)
