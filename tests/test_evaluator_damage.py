@@ -178,8 +178,11 @@ def large_ballots(tmp_path_factory) -> Path:
 @pytest.mark.extended
 def test_ctrl_c_while_voting_says_interrupted_exits_130_and_leaves_nothing(tmp_path, large_ballots):
     out = tmp_path / "report"
+    # sixteen Ks of every rule: about a minute of voting after its progress bar appears, so the signal lands in
+    # it even when this process is starved for seconds (at one K the run once ended before the signal came)
+    ks = ",".join(str(k) for k in range(20, 4, -1))
     process = subprocess.Popen([sys.executable, "-m", "vpr_voter.evaluation.cli", str(large_ballots), "--rules", "all",
-                                "--top-k", "20", "--out", str(out)], stderr=subprocess.PIPE, stdout=subprocess.DEVNULL)
+                                "--top-k", ks, "--out", str(out)], stderr=subprocess.PIPE, stdout=subprocess.DEVNULL)
     said: list[bytes] = []
     reader = threading.Thread(target=lambda: said.extend(iter(lambda: process.stderr.read1(4096), b"")), daemon=True)
     reader.start()
