@@ -24,6 +24,9 @@ Calibration: learned on Nordland frames 0-499 (the whole map, every query on it)
 plurality and borda + hmm: ECE, AUC-PR, recall at 99% precision, with the evidence as it was (the
 four features of issue 13) and with today's `FEATURES`.
 
+A ratio test on the hmm's belief (`distinctiveness`: the winner's window against the strongest other
+window) in place of the stage's confidence, measured only: the same recall and silence at 99% precision.
+
     python benchmarks/bench_offmap.py [--development]
 """
 from __future__ import annotations
@@ -202,6 +205,45 @@ def calibrated_recall(cases: list[Case], rule: str = "plurality") -> None:
               f"{cal['threshold']:6.3f}")
 
 
+def distinctiveness(stage, places: int, band: int) -> np.ndarray:
+    """Per frame, the winner's share of the two strongest modes of the hmm's belief: near / (near + rival),
+    near = the belief within +-band of the winner, rival = the largest belief within +-band of any other place
+    once the winner's window is taken out (a ratio test, as Lowe's on descriptor matches). `stage` from
+    `sequence_batch(..., ranking_size=places)`, so its ranking holds the whole on-map belief."""
+    out = np.zeros(len(stage.winners))
+    kernel = np.ones(2 * band + 1)
+    for t, (w, ids, scores) in enumerate(zip(stage.winners, stage.ranking, stage.scores)):
+        belief = np.zeros(places)
+        keep = ids >= 0
+        belief[ids[keep]] = np.nan_to_num(scores[keep])
+        near = belief[max(w - band, 0):w + band + 1].sum()
+        belief[max(w - band, 0):w + band + 1] = 0.0
+        rival = np.convolve(belief, kernel, mode="same").max() if places else 0.0
+        out[t] = near / (near + rival) if near + rival > 0 else 0.0
+    return out
+
+
+def distinctiveness_check(cases: list[Case], matrices: dict[str, np.ndarray], truth: list[set[int]]) -> None:
+    """Not the stage's confidence today: what thresholding the ratio test (`distinctiveness`) instead of the
+    belief near the winner gives, at the same 99% precision, on every case and on both halves of the full line."""
+    settings = SequenceSettings("hmm")
+    print("\nA ratio test on the hmm's belief in place of its confidence (measured only; the stage is unchanged)")
+    print(f"{'case':>16} {'rule':>9} | {'own recall':>10} {'silent':>6} | {'ratio recall':>12} {'silent':>6} {'thresh':>6}")
+    ids, scores = top_ballots([matrices["hog"], matrices["sad"]])
+    whole = Case("whole line", 1000, 1000, ids, scores, truth, matrices["hog"].shape[1])
+    for case in cases + [whole]:
+        for rule in ("plurality", "borda"):
+            fused = vote_batch(rule, case.ids, case.scores)
+            stage = sequence_batch(settings, fused.ranking, fused.scores, places=case.places, ranking_size=case.places)
+            ratio = distinctiveness(stage, case.places, settings.hmm_band)
+            halves = (("", slice(None)),) if case is not whole else (("0-499", slice(0, 500)), ("500-999", slice(500, 1000)))
+            for suffix, frames in halves:
+                own, alt = figures(case, stage.winners, stage.confidence, frames), figures(case, stage.winners, ratio, frames)
+                label = f"{case.name} {suffix}".strip()
+                print(f"{label:>16} {rule:>9} | {own['recall']:10.3f} {own['silence']:6.3f} | {alt['recall']:12.3f} "
+                      f"{alt['silence']:6.3f} {alt['threshold']:6.3f}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--development", action="store_true", help="also the sweep the defaults were chosen on")
@@ -217,6 +259,7 @@ def main() -> None:
     report(cases)
     calibrated_recall(cases)
     calibration(matrices, truth)
+    distinctiveness_check(cases, matrices, truth)
 
 
 if __name__ == "__main__":
