@@ -29,7 +29,7 @@ demo: bootstrap
 
 test: bootstrap
 	@# Compile the rule kernels once, in one process, before the tests' processes need them (numba's cache).
-	python -c "from vpr_voter.rules import RULES; from vpr_voter.voting import warm_up; warm_up(RULES)"
+	python -c "from vpr_voter.voting.rules import RULES; from vpr_voter.voting.vote import warm_up; warm_up(RULES)"
 	python -m pytest -n 2 --dist loadgroup -m "not extended" $(PYTEST_ARGS)
 	@# The rule kernels once more as the plain Python they are written in, on fewer random profiles.
 	NUMBA_DISABLE_JIT=1 VPR_RULE_TEST_SCALE=0.2 VPR_PROFILES=150 python -m pytest -q -p no:cacheprovider \

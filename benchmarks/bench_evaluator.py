@@ -46,8 +46,8 @@ from vpr_msgs_py.convert import ballot_to_bag
 from vpr_msgs_py.dataset import BALLOT_TOPIC, query_stamp_ns
 from vpr_voter.dataset_import import write_truth
 from vpr_voter.evaluation.cli import main as evaluate
-from vpr_voter.rules import PAPER_RULES
-from vpr_voter.voting import warm_up
+from vpr_voter.voting.rules import PAPER_RULES
+from vpr_voter.voting.vote import warm_up
 
 QUERIES, REFERENCES, TECHNIQUES, K = 607, 2000, 8, 20
 NORDLAND = Path(__file__).resolve().parent.parent.parent / "shared" / "data" / "nordland"
@@ -85,7 +85,7 @@ CORRIDOR_BALLOTS = Path(__file__).resolve().parent.parent / "bags" / "corridor_b
 
 def bench_figures(rules: str) -> None:
     from vpr_voter.evaluation import report, stages
-    from vpr_voter.rules import RULES
+    from vpr_voter.voting.rules import RULES
 
     spent = [0.0]
 
@@ -144,7 +144,7 @@ def evaluate_child(bag: Path, out: Path, cache: Path) -> tuple[float, float, dic
 
     # The rule kernels are compiled first (numba; cached on disk, recompiled after a change), so the
     # time is the evaluation's, not the compiler's.
-    code = ("import sys, time; from vpr_voter.voting import warm_up; from vpr_voter.rules import PAPER_RULES; "
+    code = ("import sys, time; from vpr_voter.voting.vote import warm_up; from vpr_voter.voting.rules import PAPER_RULES; "
             "warm_up(PAPER_RULES); from vpr_voter.evaluation.cli import main; start = time.perf_counter(); "
             f"status = main([{str(bag)!r}, '--techniques', 'hog,sad', '--top-k', '1,5,10,20', '--out', {str(out)!r}, "
             "'--quiet']); print(f'ELAPSED {time.perf_counter() - start}'); sys.exit(status)")

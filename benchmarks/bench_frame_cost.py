@@ -23,10 +23,10 @@ import numba
 import numpy as np
 
 from bench_rules import VOTERS, one_core, random_profiles
-from vpr_voter.decide import rank
-from vpr_voter.profile import BY_TOTAL, frame_problem, prepare_frame, rounded
-from vpr_voter.rules import DRIVERS, PAPER_RULES, RULE_NUMBERS, RULES
-from vpr_voter.voting import _frame_arrays, _weight_rows, vote, warm_up
+from vpr_voter.voting.decide import rank
+from vpr_voter.voting.profile import BY_TOTAL, frame_problem, prepare_frame, rounded
+from vpr_voter.voting.rules import DRIVERS, PAPER_RULES, RULE_NUMBERS, RULES
+from vpr_voter.voting.vote import _frame_arrays, _weight_rows, vote, warm_up
 
 VALIDATION, PREPARATION, RULE, RANKING = range(4)
 

@@ -40,7 +40,7 @@ from vpr_voter.evaluation.ballots import compute_ballots
 from vpr_voter.evaluation.localisation import PosedRun, fit_position_scale, pose_table
 from vpr_voter.importers.folder import import_folder
 from vpr_voter.pose_estimate import estimate_pose, place_spacing
-from vpr_voter.voting import vote_batch
+from vpr_voter.voting.vote import vote_batch
 
 REPO = Path(__file__).resolve().parent.parent
 SHARED = Path(os.environ.get("VPR_SHARED") or REPO.parent / "shared")

@@ -22,8 +22,8 @@ from fractions import Fraction
 
 import numpy as np
 
-from vpr_voter.rules import PAPER_RULES, RULES
-from vpr_voter.voting import vote, vote_batch, warm_up
+from vpr_voter.voting.rules import PAPER_RULES, RULES
+from vpr_voter.voting.vote import vote, vote_batch, warm_up
 
 VOTERS = 8
 REFERENCES = 111
@@ -116,7 +116,7 @@ def single_frame_median_us(rule: str, frames: list) -> float:
 
 def compile_seconds(rules: list[str]) -> tuple[float, float]:
     """warm_up(rules) in a fresh process with an empty numba cache (cold), then again (warm)."""
-    code = ("import sys, time; start = time.perf_counter(); from vpr_voter.voting import warm_up; "
+    code = ("import sys, time; start = time.perf_counter(); from vpr_voter.voting.vote import warm_up; "
             f"warm_up({rules!r}); print(time.perf_counter() - start)")
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)

@@ -27,9 +27,9 @@ BALLOTS_BAG = REPO / "bags" / "corridor_ballots"
 # The bootstrap's warming step, as tools/bootstrap runs it: the loops of vpr-evaluate's default rules, and of the
 # voter's default rule (each with its fallback when a rule can refuse a frame; each process compiles one loop for
 # the rules it warms first).
-WARM = ["from vpr_voter.rules import PAPER_RULES; from vpr_voter.voting import DEFAULT_FALLBACK_RULE, rules_to_compile, "
+WARM = ["from vpr_voter.voting.rules import PAPER_RULES; from vpr_voter.voting.vote import DEFAULT_FALLBACK_RULE, rules_to_compile, "
         "warm_up; warm_up(rules_to_compile(PAPER_RULES, DEFAULT_FALLBACK_RULE))",
-        "from vpr_voter.voter_interface import VOTER_PARAMETERS; from vpr_voter.voting import rules_to_compile, warm_up; "
+        "from vpr_voter.voter_interface import VOTER_PARAMETERS; from vpr_voter.voting.vote import rules_to_compile, warm_up; "
         "d = {p.name: p.default for p in VOTER_PARAMETERS}; "
         "warm_up(rules_to_compile([d['rule']], d['fallback_rule']), parallel=False)"]
 

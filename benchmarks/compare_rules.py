@@ -27,7 +27,7 @@ PACKAGES = ("src/vpr_voter", "src/vpr_msgs_py")
 def measure(rules: list[str], frames: int) -> dict[str, tuple[float, float]]:
     """{rule: (single-frame median us, batch us per frame)} for the vpr_voter on sys.path."""
     from bench_rules import VOTERS, best_seconds, one_core, random_profiles, single_frame_median_us
-    from vpr_voter.voting import vote_batch, warm_up
+    from vpr_voter.voting.vote import vote_batch, warm_up
 
     warm_up(rules)
     one_core()
@@ -57,7 +57,7 @@ def main() -> None:
     args = parser.parse_args()
     if args.rules == "all":
         sys.path.insert(0, str(REPO / PACKAGES[0]))
-        from vpr_voter.rules import RULES
+        from vpr_voter.voting.rules import RULES
 
         rules = [r for r in RULES if r != "kemeny"]  # kemeny refuses bench_rules' frames
     else:

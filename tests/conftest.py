@@ -48,8 +48,8 @@ def _descriptor_cache_of_this_run(tmp_path_factory):
 def _one_voting_loop_for_every_rule():
     """The tests use every rule in one process: one loop over them all (compiled once, cached by `make test`'s
     warm-up), not one loop per rule as a process using a few rules has (`voting.decide_together`)."""
-    from vpr_voter.rules import DRIVERS, RULES
-    from vpr_voter.voting import decide_together
+    from vpr_voter.voting.rules import DRIVERS, RULES
+    from vpr_voter.voting.vote import decide_together
 
     decide_together(RULES, DRIVERS)
 

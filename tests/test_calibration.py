@@ -12,7 +12,7 @@ from vpr_voter.calibration import (FEATURES, Calibration, CalibrationError, batc
                                    frame_evidence, load_calibration, recall_at_precision, reliability, split_frames,
                                    write_calibrations)
 from vpr_voter.sequence import SequenceSettings, SequenceStage, sequence_batch
-from vpr_voter.voting import vote, vote_batch
+from vpr_voter.voting.vote import vote, vote_batch
 
 REPO = Path(__file__).resolve().parent.parent
 BALLOTS = REPO / "bags" / "corridor_ballots"

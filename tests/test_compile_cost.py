@@ -11,7 +11,7 @@ import sys
 import numpy as np
 import pytest
 
-from vpr_voter.profile import ascending, rank
+from vpr_voter.voting.profile import ascending, rank
 
 JIT_ONLY = pytest.mark.skipif(os.environ.get("NUMBA_DISABLE_JIT") == "1",
                               reason="with NUMBA_DISABLE_JIT=1 nothing compiles")
@@ -24,7 +24,7 @@ COMPILED = ("import json; from numba.core import event; names = []\n"
             "        f = ev.data['dispatcher'].py_func; names.append([f.__module__, f.__qualname__])\n"
             "    def on_end(self, ev): pass\n"
             "event.register('numba:compile', Seen())\n"
-            "from vpr_voter.voting import warm_up; warm_up(['condorcet', 'schulze'], parallel=False)\n"
+            "from vpr_voter.voting.vote import warm_up; warm_up(['condorcet', 'schulze'], parallel=False)\n"
             "print(json.dumps(names))")
 
 

@@ -1,4 +1,4 @@
-"""How the voting core is compiled and cached (`vpr_voter.compiled`, `decide.Drivers`, `voting.warm_up`): a
+"""How the voting core is compiled and cached (`vpr_voter.voting.compiled`, `decide.Drivers`, `voting.warm_up`): a
 process compiles the kernels of the rules it uses only, says so in one line while it compiles, and caches
 them where it can write."""
 from __future__ import annotations
@@ -12,21 +12,21 @@ import numba
 import pytest
 from numba.core import caching
 
-from vpr_voter import compiled, decide
-from vpr_voter.rules import RULES
+from vpr_voter.voting import compiled, decide
+from vpr_voter.voting.rules import RULES
 
 JIT_ONLY = pytest.mark.skipif(os.environ.get("NUMBA_DISABLE_JIT") == "1", reason="with NUMBA_DISABLE_JIT=1 nothing compiles")
 
 # In a fresh process: warm the live voter's loops for a rule and its fallback, then list the rules whose
 # kernel this process compiled (a kernel loaded from the cache has no signature).
-VOTER = ("import sys; from vpr_voter.rules import RULES; from vpr_voter.voting import warm_up, vote; "
+VOTER = ("import sys; from vpr_voter.voting.rules import RULES; from vpr_voter.voting.vote import warm_up, vote; "
          "warm_up(['plurality', 'schulze'], parallel=False, batch=False); "
          "vote('plurality', [([1, 2], [0.9, 0.1]), ([2], [0.5])], fallback_rule='schulze'); "
          "print(sorted(name for name, r in RULES.items() if r.kernel.signatures))")
 
 
 def test_a_fallback_is_compiled_only_beside_a_rule_that_can_refuse_a_frame():
-    from vpr_voter.voting import rules_to_compile
+    from vpr_voter.voting.vote import rules_to_compile
 
     assert rules_to_compile(["condorcet"], "schulze") == ["condorcet"]  # condorcet decides every frame
     assert rules_to_compile(["kemeny"], "schulze") == ["kemeny", "schulze"]  # kemeny refuses large cycles

@@ -11,7 +11,7 @@ import pytest
 from conftest import CORRIDOR, PRECOMPUTED, REPO, require_shared
 from helpers.ballot_bags import write_ballots
 from vpr_voter.evaluation.cli import main as evaluate_main
-from vpr_voter.weights import parse_weights
+from vpr_voter.voting.weights import parse_weights
 
 BALLOTS = REPO / "bags" / "corridor_ballots"
 PAPER_EIGHT = ["AMOSNet", "AlexNet_VPR", "CALC", "CoHOG", "HOG", "HybridNet", "NetVLAD", "RegionVLAD"]

@@ -13,8 +13,8 @@ import pytest
 from helpers.graph import BAG, BALLOTS_BAG, Graph, Recorder, reported, wait_until_matched
 from vpr_msgs_py.dataset import query_stamp_ns
 from vpr_msgs_py.stamps import stamp_to_ns
-from vpr_voter.rules import PAPER_RULES
-from vpr_voter.voting import vote_batch
+from vpr_voter.voting.rules import PAPER_RULES
+from vpr_voter.voting.vote import vote_batch
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.extended]
 TECHNIQUES = ["HybridNet", "hog", "sad"]  # sorted, as the voter orders ballots

@@ -13,7 +13,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from vpr_voter.evaluation import figures  # noqa: E402
-from vpr_voter.rules import PAPER_RULES, RULES  # noqa: E402
+from vpr_voter.voting.rules import PAPER_RULES, RULES  # noqa: E402
 
 
 def curve(auc: float) -> dict:

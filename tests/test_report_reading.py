@@ -20,7 +20,7 @@ from vpr_voter.evaluation import figures  # noqa: E402
 from vpr_voter.evaluation.ballots import load_ballot_bags  # noqa: E402
 from vpr_voter.evaluation.cli import main as evaluate_main  # noqa: E402
 from vpr_voter.evaluation import metrics  # noqa: E402
-from vpr_voter.rules import RULES  # noqa: E402
+from vpr_voter.voting.rules import RULES  # noqa: E402
 
 BALLOTS = REPO / "bags" / "corridor_ballots"
 CAMPUS = REPO / "bags" / "campus"

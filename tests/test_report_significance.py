@@ -13,7 +13,7 @@ from conftest import REPO
 from vpr_voter.evaluation import significance
 from vpr_voter.evaluation.ballots import load_ballot_bags
 from vpr_voter.evaluation.cli import main as evaluate_main
-from vpr_voter.rules import RULES
+from vpr_voter.voting.rules import RULES
 
 BALLOTS = REPO / "bags" / "corridor_ballots"
 

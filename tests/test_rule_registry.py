@@ -9,12 +9,12 @@ import pytest
 
 from conftest import REPO
 from vpr_msgs_py.errors import VotingInputError
-from vpr_voter import compiled
-from vpr_voter.rules import PAPER_RULES, RULES, get_rule, markdown_table
-from vpr_voter.rules.registry import Option
+from vpr_voter.voting import compiled
+from vpr_voter.voting.rules import PAPER_RULES, RULES, get_rule, markdown_table
+from vpr_voter.voting.rules.registry import Option
 
-CORE_MODULES = ["vpr_voter.profile", "vpr_voter.decide", "vpr_voter.rules.counting", "vpr_voter.rules.positional",
-                "vpr_voter.rules.pairwise", "vpr_voter.rules.runoff", "vpr_voter.rules.score_fusion"]
+CORE_MODULES = ["vpr_voter.voting.profile", "vpr_voter.voting.decide", "vpr_voter.voting.rules.counting", "vpr_voter.voting.rules.positional",
+                "vpr_voter.voting.rules.pairwise", "vpr_voter.voting.rules.runoff", "vpr_voter.voting.rules.score_fusion"]
 
 
 def test_every_rule_is_its_kernel_with_its_docstring_as_definition():
@@ -54,7 +54,7 @@ def documented_rule_table() -> str:
 
 
 def test_the_documented_rule_table_is_the_registry():
-    """docs/voting-rules.md's table of rules must be `vpr_voter.rules.markdown_table()` verbatim (same
+    """docs/voting-rules.md's table of rules must be `vpr_voter.voting.rules.markdown_table()` verbatim (same
     names, same definitions): paste its output over the table when a rule changes."""
     assert documented_rule_table() == markdown_table()
 

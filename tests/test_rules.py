@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from vpr_msgs_py.errors import InvalidBallotError, VotingInputError
-from vpr_voter.result import NO_DECISION
-from vpr_voter.rules import PAPER_RULES, RULES
-from vpr_voter.voting import rule_names, vote, vote_batch, warm_up
+from vpr_voter.voting.result import NO_DECISION
+from vpr_voter.voting.rules import PAPER_RULES, RULES
+from vpr_voter.voting.vote import rule_names, vote, vote_batch, warm_up
 
 A, B, C, D = 10, 20, 30, 40
 SCALE = float(os.environ.get("VPR_RULE_TEST_SCALE", "1"))
@@ -369,7 +369,7 @@ def test_batch_refusals_are_flagged_and_decided_by_the_fallback_rule():
 def prepared_frames(rng):
     """(weights, ids, f, lengths, Frame, candidate ids) of random 5-voter frames of up to 4 ids from 9,
     for whole weights (one of them 0) and real ones."""
-    from vpr_voter.profile import prepare_frame
+    from vpr_voter.voting.profile import prepare_frame
 
     for weights in ([2.0, 0.0, 1.0, 3.0, 1.0], [0.3, 1.7, 0.9, 1.0, 0.25]):
         ids, scores = random_batch(rng, scaled(30), 5, 4, 9)
@@ -382,7 +382,7 @@ def prepared_frames(rng):
 def test_margins_equal_their_definition():
     """M[a, b] = N[a, b] - N[b, a], N[a, b] the weight of the voters ranking a above b (ranked
     above unranked), counted here voter by voter, for whole and real weights."""
-    from vpr_voter.rules.counting import margins
+    from vpr_voter.voting.rules.counting import margins
 
     for weights, ids, f, lengths, frame, candidates in prepared_frames(np.random.default_rng(23)):
         m = margins(frame)
@@ -403,7 +403,7 @@ def test_coombs_last_places_equal_their_definition():
     rule defines them: a ballot ranking every standing candidate gives its weight to its lowest;
     one ranking k of them, 0 < k < |S|, splits its weight evenly among the |S| - k it leaves
     unranked; one ranking none gives nothing."""
-    from vpr_voter.rules.runoff import _last_places
+    from vpr_voter.voting.rules.runoff import _last_places
 
     rng = np.random.default_rng(29)
     for weights, ids, f, lengths, frame, candidates in prepared_frames(rng):
@@ -480,8 +480,8 @@ def test_warm_up_for_the_live_voter_leaves_the_parallel_loop_out():
     import subprocess
     import sys
 
-    code = ("import sys; from vpr_voter import voting; voting.warm_up(['borda'], parallel=sys.argv[1] == 'both'); "
-            "loops = voting._loops['borda']; print(len(loops.serial.signatures), len(loops.parallel.signatures))")
+    code = ("import sys; from vpr_voter.voting import vote; vote.warm_up(['borda'], parallel=sys.argv[1] == 'both'); "
+            "loops = vote._loops['borda']; print(len(loops.serial.signatures), len(loops.parallel.signatures))")
     for loops, expected in (("serial", "1 0"), ("both", "1 1")):
         done = subprocess.run([sys.executable, "-c", code, loops], capture_output=True, text=True, timeout=600)
         assert done.returncode == 0, done.stderr

@@ -45,7 +45,7 @@ from pref_voting.profiles import Profile  # noqa: E402
 from pref_voting.profiles_with_ties import ProfileWithTies  # noqa: E402
 from pref_voting.scoring_methods import borda_for_profile_with_ties  # noqa: E402
 
-from vpr_voter.voting import vote  # noqa: E402
+from vpr_voter.voting.vote import vote  # noqa: E402
 
 PROFILES = int(__import__("os").environ.get("VPR_PROFILES", 2000))
 

@@ -16,7 +16,7 @@ from vpr_voter.selection import (FOLDS, SelectionError, cross_validated_weights,
                                   VOTER_KEY, select_ensemble, standard_error, technique_weights, truth_keys,
                                   write_voter_parameters)
 from vpr_voter.sequence import SequenceSettings, sequence_batch
-from vpr_voter.voting import vote_batch
+from vpr_voter.voting.vote import vote_batch
 
 REPO = Path(__file__).resolve().parent.parent
 BALLOTS = REPO / "bags" / "corridor_ballots"
@@ -203,7 +203,7 @@ def test_the_parameters_file_is_the_voters(tmp_path):
 
     assert set(parameters) <= {p.name for p in VOTER_PARAMETERS}
     if s.best.weights:
-        from vpr_voter.weights import parse_weights
+        from vpr_voter.voting.weights import parse_weights
 
         assert parse_weights(parameters["weights"]) == pytest.approx(dict(zip(s.best.techniques, s.best.weights)), rel=1e-5)
     rclpy_parameter = pytest.importorskip("rclpy.parameter")

@@ -11,7 +11,7 @@ from vpr_voter.synchroniser import SyncConfig
 from vpr_voter.voter_core import VoterCore, VotingSettings, record_line, sync_config, voting_settings
 from vpr_voter.voter_diagnostics import VoterDiagnostics
 from vpr_voter.voter_interface import VOTER_PARAMETERS
-from vpr_voter.voting import vote
+from vpr_voter.voting.vote import vote
 
 DEFAULTS = {p.name: (list(p.default) if p.kind == "str_list" else p.default) for p in VOTER_PARAMETERS}
 
@@ -94,7 +94,7 @@ def test_the_sequence_stage_live_equals_the_batch_stage_offline_and_resets_on_a_
     from conftest import REPO
     from vpr_voter.evaluation.ballots import load_ballot_bags
     from vpr_voter.sequence import SequenceSettings, sequence_batch
-    from vpr_voter.voting import vote_batch
+    from vpr_voter.voting.vote import vote_batch
 
     table = load_ballot_bags([REPO / "bags" / "corridor_ballots"], 5)
     ids, scores = table.top(5)
@@ -237,7 +237,7 @@ def unsized(stamp, technique, ids):
 def test_the_hmm_without_a_reference_count_refuses_its_frames_until_the_count_is_known():
     """Before: sequence:=hmm with neither reference nor reference_count, and ballots stating no count, raised
     ValueError on the first frame, which killed the voter."""
-    from vpr_voter.result import NO_DECISION
+    from vpr_voter.voting.result import NO_DECISION
     from vpr_voter.sequence import SequenceSettings
 
     settings = VotingSettings(rule="borda", sequence=SequenceSettings("hmm"))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from vpr_voter.weights import parse_weights
+from vpr_voter.voting.weights import parse_weights
 
 SECRETS = ("hunter2", "db_password", "hog")
 

@@ -26,7 +26,7 @@ SCORE_NOT_FINITE = 4  # a NaN or infinite score
 
 def has_duplicate(ids: np.ndarray) -> bool:
     """Whether an id occurs more than once in `ids`, by numpy's sort (the voting core compiles its own
-    implementation, `vpr_voter.profile`, over ids already checked to lie in [0, 2**32))."""
+    implementation, `vpr_voter.voting.profile`, over ids already checked to lie in [0, 2**32))."""
     ordered = np.sort(ids)
     return bool((ordered[1:] == ordered[:-1]).any())
 

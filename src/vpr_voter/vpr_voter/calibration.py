@@ -43,7 +43,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from vpr_voter.result import NO_DECISION, BatchResult, VoteResult
+from vpr_voter.voting.result import NO_DECISION, BatchResult, VoteResult
 from vpr_voter.sequence import observations
 
 FORMAT = "vpr-ensemble calibration 1"

@@ -13,7 +13,7 @@ from typing import Sequence
 
 import numpy as np
 
-from vpr_voter.result import NO_DECISION
+from vpr_voter.voting.result import NO_DECISION
 
 
 def ballot_margin(scores: Sequence[float] | np.ndarray) -> float:

@@ -45,10 +45,10 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from vpr_voter.profile import parse_tie_break
-from vpr_voter.result import NO_DECISION
+from vpr_voter.voting.profile import parse_tie_break
+from vpr_voter.voting.result import NO_DECISION
 from vpr_voter.sequence import SequenceSettings, sequence_batch
-from vpr_voter.voting import vote_batch
+from vpr_voter.voting.vote import vote_batch
 
 MAX_TECHNIQUES = 16  # 65,535 subsets; beyond that the search is refused
 RECIPROCAL_DEPTH = 10  # the fused ranking's ids that the tie-break's reciprocal rank looks at

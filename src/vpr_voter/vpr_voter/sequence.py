@@ -79,7 +79,7 @@ from typing import Sequence
 import numba
 import numpy as np
 
-from vpr_voter.result import NO_DECISION
+from vpr_voter.voting.result import NO_DECISION
 
 SEQUENCE_STAGES: tuple[str, ...] = ("none", "path", "hmm")
 RANKING_SIZE = 50

@@ -31,11 +31,11 @@ from vpr_msgs_py.ballot import BallotData
 from vpr_voter.calibration import Calibration, frame_evidence, load_calibration
 from vpr_voter.raw_confidence import ballot_margin
 from vpr_voter.latency import LatencyWindow
-from vpr_voter.result import NO_DECISION, VoteResult
+from vpr_voter.voting.result import NO_DECISION, VoteResult
 from vpr_voter.sequence import SequenceResult, SequenceSettings, SequenceStage
 from vpr_voter.synchroniser import NS_PER_S, Decision, SyncConfig, Synchroniser
-from vpr_voter.voting import vote
-from vpr_voter.weights import parse_weights, weights_for
+from vpr_voter.voting.vote import vote
+from vpr_voter.voting.weights import parse_weights, weights_for
 
 Pose = tuple[float, float, float, float, float, float, float]  # x, y, z, qx, qy, qz, qw
 

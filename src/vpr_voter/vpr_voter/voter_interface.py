@@ -7,23 +7,23 @@ from __future__ import annotations
 
 from vpr_msgs_py.parameters import Param
 from vpr_msgs_py.topics import Topic
-from vpr_voter.voting import DEFAULT_FALLBACK_RULE
+from vpr_voter.voting.vote import DEFAULT_FALLBACK_RULE
 
 
 def _rule(name: str) -> None:
-    from vpr_voter.rules import get_rule
+    from vpr_voter.voting.rules import get_rule
 
     get_rule(name)
 
 
 def _weights(text: str) -> None:
-    from vpr_voter.weights import parse_weights
+    from vpr_voter.voting.weights import parse_weights
 
     parse_weights(text)
 
 
 def _tie_break(text: str) -> None:
-    from vpr_voter.profile import parse_tie_break
+    from vpr_voter.voting.profile import parse_tie_break
 
     parse_tie_break(text)
 

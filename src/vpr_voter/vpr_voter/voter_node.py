@@ -38,7 +38,7 @@ from vpr_voter.voter_core import (Recorder, VoterCore, calibration_warning, min_
 from vpr_voter.voter_diagnostics import VoterDiagnostics
 from vpr_voter.voter_interface import RENAMED_PARAMETERS, VOTER_PARAMETERS
 from vpr_voter.voter_messages import place_match, pose_with_covariance
-from vpr_voter.voting import rules_to_compile, warm_up
+from vpr_voter.voting.vote import rules_to_compile, warm_up
 
 TICK_S = 0.01
 DIAGNOSTICS_S = 1.0

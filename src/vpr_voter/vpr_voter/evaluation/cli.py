@@ -37,9 +37,9 @@ from vpr_voter.evaluation.compute import parse_params
 from vpr_voter.evaluation.metrics import RECALL_NS, correct_matches
 from vpr_voter.evaluation.output import cannot_write, check_output
 from vpr_voter.evaluation.report import damaged_input, evaluate, r, write_report
-from vpr_voter.rules import PAPER_RULES, RULES
-from vpr_voter.voting import DEFAULT_FALLBACK_RULE, rules_to_compile, warm_up
-from vpr_voter.weights import write_weights
+from vpr_voter.voting.rules import PAPER_RULES, RULES
+from vpr_voter.voting.vote import DEFAULT_FALLBACK_RULE, rules_to_compile, warm_up
+from vpr_voter.voting.weights import write_weights
 
 
 DEFAULT_K = 5

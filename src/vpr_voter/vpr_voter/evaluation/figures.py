@@ -36,7 +36,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from vpr_voter.evaluation import significance
-from vpr_voter.rules import PAPER_RULES, RULES
+from vpr_voter.voting.rules import PAPER_RULES, RULES
 
 BEST_RULES = 5  # rules drawn beyond the paper's five: the best by the report's ranking
 PANEL_LINES = 6  # more lines than this in one plot: small multiples

@@ -24,9 +24,9 @@ from vpr_voter.evaluation.metrics import (RECALL_NS, answered, correct_matches, 
                                           pr_curve, recall_at_n, threshold_at_precision)
 from vpr_voter.evaluation.output import cannot_write, check_output, commit, new_staging
 from vpr_voter.raw_confidence import published_confidence
-from vpr_voter.result import BatchResult
-from vpr_voter.rules import RULES
-from vpr_voter.voting import DEFAULT_FALLBACK_RULE, vote_batch
+from vpr_voter.voting.result import BatchResult
+from vpr_voter.voting.rules import RULES
+from vpr_voter.voting.vote import DEFAULT_FALLBACK_RULE, vote_batch
 
 DIGITS = 6
 

@@ -30,10 +30,10 @@ from vpr_voter.evaluation.ballots import BallotTable, EvaluationError
 from vpr_voter.evaluation.localisation import PosedRun, fit_position_scale
 from vpr_voter.evaluation.metrics import correct_matches
 from vpr_voter.raw_confidence import published_confidence
-from vpr_voter.rules import PAPER_RULES
+from vpr_voter.voting.rules import PAPER_RULES
 from vpr_voter.selection import SelectionError, select_ensemble, write_voter_parameters
 from vpr_voter.sequence import SEQUENCE_STAGES, SequenceError, SequenceSettings, sequence_batch
-from vpr_voter.voting import vote_batch
+from vpr_voter.voting.vote import vote_batch
 
 DIGITS = 6
 SWEEP = (1, 2, 3, 5, 10, 20)

@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from vpr_voter.compiled import inline_kernel, kernel
-from vpr_voter.profile import rounded
-from vpr_voter.rules.counting import best, first_preferences, most_then_last, ratio, worst
-from vpr_voter.rules.positional import PAPER
-from vpr_voter.rules.registry import Option, rule
+from vpr_voter.voting.compiled import inline_kernel, kernel
+from vpr_voter.voting.profile import rounded
+from vpr_voter.voting.rules.counting import best, first_preferences, most_then_last, ratio, worst
+from vpr_voter.voting.rules.positional import PAPER
+from vpr_voter.voting.rules.registry import Option, rule
 
 NON_EXHAUSTED_SHARE = "winner's share of the non-exhausted ballots in the final round"
 BORDA_SHARE = "winner's Borda points / the most possible, in the last round with two or more candidates"

@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from vpr_voter.compiled import inline_kernel, kernel
-from vpr_voter.profile import rounded
-from vpr_voter.rules.counting import best, place_points, place_sums, ratio
-from vpr_voter.rules.registry import Option, rule
+from vpr_voter.voting.compiled import inline_kernel, kernel
+from vpr_voter.voting.profile import rounded
+from vpr_voter.voting.rules.counting import best, place_points, place_sums, ratio
+from vpr_voter.voting.rules.registry import Option, rule
 
 PAPER = "Waheed et al., Employing universal voting schemes for improved VPR"
 

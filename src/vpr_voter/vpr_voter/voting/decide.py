@@ -24,10 +24,10 @@ import numpy as np
 from numba import types as nb
 
 from vpr_msgs_py.ballot import NO_PROBLEM
-from vpr_voter.compiled import (inline_kernel, is_cached, kernel as compile_serial, parallel_kernel as compile_parallel,
+from vpr_voter.voting.compiled import (inline_kernel, is_cached, kernel as compile_serial, parallel_kernel as compile_parallel,
                                 prange)
-from vpr_voter.profile import frame_problem, prepare_frame, rank, rounded
-from vpr_voter.result import NO_DECISION
+from vpr_voter.voting.profile import frame_problem, prepare_frame, rank, rounded
+from vpr_voter.voting.result import NO_DECISION
 
 WINNER, CONFIDENCE, CANDIDATES, REFUSED, PROBLEM, VOTER = range(6)
 INFO = 6

@@ -29,12 +29,12 @@ import numpy as np
 
 from vpr_msgs_py.ballot import validate_ballot
 from vpr_msgs_py.errors import VotingInputError
-from vpr_voter.compiled import compile_notice, say as on_stderr
-from vpr_voter.decide import CANDIDATES, CONFIDENCE, PROBLEM, REFUSED, VOTER, WINNER, Drivers
-from vpr_voter.profile import (PAD, WEIGHT_NAN, WEIGHT_NEGATIVE, check_weight_count, padded_lengths, tie_break_order,
+from vpr_voter.voting.compiled import compile_notice, say as on_stderr
+from vpr_voter.voting.decide import CANDIDATES, CONFIDENCE, PROBLEM, REFUSED, VOTER, WINNER, Drivers
+from vpr_voter.voting.profile import (PAD, WEIGHT_NAN, WEIGHT_NEGATIVE, check_weight_count, padded_lengths, tie_break_order,
                                weight_problem_message)
-from vpr_voter.result import NO_DECISION, BatchResult, VoteResult
-from vpr_voter.rules import RULES, get_rule
+from vpr_voter.voting.result import NO_DECISION, BatchResult, VoteResult
+from vpr_voter.voting.rules import RULES, get_rule
 
 Ballots = Sequence[tuple[Sequence[int], Sequence[float]]]
 

@@ -1,15 +1,15 @@
 """The registry of voting rules: name -> `Rule` (its compiled kernel, definition, confidence and
 reference), filled by the `@rule` decorators of the rule modules.
 
-Every rule is one kernel over one frame (`registry`); `vpr_voter.voting` applies it to one frame
+Every rule is one kernel over one frame (`registry`); `vpr_voter.voting.vote` applies it to one frame
 or to many, and ranks the candidates with the tie-break chain.
 """
 from __future__ import annotations
 
 from vpr_msgs_py.errors import VotingInputError
-from vpr_voter.decide import Drivers
-from vpr_voter.rules import pairwise, positional, runoff, score_fusion  # noqa: F401 (they register the rules)
-from vpr_voter.rules.registry import REGISTRY, Option, Rule, markdown_table as _markdown_table, rule
+from vpr_voter.voting.decide import Drivers
+from vpr_voter.voting.rules import pairwise, positional, runoff, score_fusion  # noqa: F401 (they register the rules)
+from vpr_voter.voting.rules.registry import REGISTRY, Option, Rule, markdown_table as _markdown_table, rule
 
 # The paper's five rules first, in its order, then the others by family.
 PAPER_RULES: tuple[str, ...] = ("plurality", "borda", "condorcet", "contingent", "irv")

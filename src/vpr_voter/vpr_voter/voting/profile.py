@@ -17,7 +17,7 @@ import numpy as np
 
 from vpr_msgs_py.ballot import NO_PROBLEM, ballot_problem, has_duplicate
 from vpr_msgs_py.errors import VotingInputError
-from vpr_voter.compiled import implements, inline_kernel, kernel
+from vpr_voter.voting.compiled import implements, inline_kernel, kernel
 
 PAD = -1
 TIE_BREAK_KEYS = ("total", "id")

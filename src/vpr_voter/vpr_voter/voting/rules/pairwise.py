@@ -7,11 +7,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from vpr_voter.compiled import inline_kernel, kernel
-from vpr_voter.profile import ascending, in_tie_break_order
-from vpr_voter.rules.counting import best, copeland_and_margin_sums, copeland_points, copeland_share, margins, support
-from vpr_voter.rules.positional import PAPER
-from vpr_voter.rules.registry import rule
+from vpr_voter.voting.compiled import inline_kernel, kernel
+from vpr_voter.voting.profile import ascending, in_tie_break_order
+from vpr_voter.voting.rules.counting import best, copeland_and_margin_sums, copeland_points, copeland_share, margins, support
+from vpr_voter.voting.rules.positional import PAPER
+from vpr_voter.voting.rules.registry import rule
 
 COPELAND_SHARE = "winner's Copeland points / (C - 1)"
 KEMENY_MAX_CANDIDATES = 10

@@ -6,9 +6,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from vpr_voter.compiled import kernel
-from vpr_voter.rules.counting import place_points, place_sums, ranking_weight, ratio
-from vpr_voter.rules.registry import Option, rule
+from vpr_voter.voting.compiled import kernel
+from vpr_voter.voting.rules.counting import place_points, place_sums, ranking_weight, ratio
+from vpr_voter.voting.rules.registry import Option, rule
 
 NORMALISATIONS = ("minmax", "zscore")
 MINMAX, ZSCORE = 0, 1

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from vpr_voter.compiled import inline_kernel, kernel
-from vpr_voter.profile import rounded
+from vpr_voter.voting.compiled import inline_kernel, kernel
+from vpr_voter.voting.profile import rounded
 
 
 @inline_kernel
