@@ -42,9 +42,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_sequence import NORDLAND, nordland_similarities, top_ballots  # noqa: E402
 
-from vpr_voter.calibration import FEATURES, batch_evidence, fit_calibration, reliability  # noqa: E402
+from vpr_voter.stages.calibration import FEATURES, batch_evidence, fit_calibration, reliability  # noqa: E402
 from vpr_voter.evaluation.metrics import correct_matches  # noqa: E402
-from vpr_voter.sequence import SequenceSettings, sequence_batch  # noqa: E402
+from vpr_voter.stages.sequence import SequenceSettings, sequence_batch  # noqa: E402
 from vpr_voter.voting.vote import vote_batch  # noqa: E402
 
 CASES = {"dev 300-399": (300, 400), "600-699": (600, 700), "500-699": (500, 700), "100-199": (100, 200)}

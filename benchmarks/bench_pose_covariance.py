@@ -35,11 +35,11 @@ from pathlib import Path
 import numpy as np
 
 from vpr_msgs_py.dataset_bags import read_query_poses, read_reference_poses
-from vpr_voter.calibration import batch_evidence, fit_calibration
+from vpr_voter.stages.calibration import batch_evidence, fit_calibration
 from vpr_voter.evaluation.ballots import compute_ballots
 from vpr_voter.evaluation.localisation import PosedRun, fit_position_scale, pose_table
 from vpr_voter.importers.folder import import_folder
-from vpr_voter.pose_estimate import estimate_pose, place_spacing
+from vpr_voter.stages.pose_estimate import estimate_pose, place_spacing
 from vpr_voter.voting.vote import vote_batch
 
 REPO = Path(__file__).resolve().parent.parent

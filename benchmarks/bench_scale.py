@@ -214,7 +214,7 @@ def sequence_check() -> None:
 
     from vpr_technique_nodes import registry
     from vpr_voter.evaluation.metrics import correct_matches
-    from vpr_voter.sequence import SequenceSettings, sequence_batch
+    from vpr_voter.stages.sequence import SequenceSettings, sequence_batch
     from vpr_voter.voting.vote import vote_batch
 
     refs, queries, truth = real_frames("nordland")

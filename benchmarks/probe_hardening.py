@@ -258,7 +258,7 @@ class Probes:
         return proc.poll() is not None and not leaked, f"exit {proc.poll()}, file contents in the log: {leaked}"
 
     def bad_calibration_values(self) -> tuple[bool, str]:
-        from vpr_voter.calibration import Calibration, write_calibrations
+        from vpr_voter.stages.calibration import Calibration, write_calibrations
 
         results = []
         for name, value in (("seven", 7.5), ("nan", float("nan"))):

@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vpr_voter.calibration import (FEATURES, Calibration, CalibrationError, batch_evidence, fit_calibration,
+from vpr_voter.stages.calibration import (FEATURES, Calibration, CalibrationError, batch_evidence, fit_calibration,
                                    frame_evidence, load_calibration, recall_at_precision, reliability, split_frames,
                                    write_calibrations)
-from vpr_voter.sequence import SequenceSettings, SequenceStage, sequence_batch
+from vpr_voter.stages.sequence import SequenceSettings, SequenceStage, sequence_batch
 from vpr_voter.voting.vote import vote, vote_batch
 
 REPO = Path(__file__).resolve().parent.parent

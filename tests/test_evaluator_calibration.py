@@ -65,9 +65,9 @@ def learnt(tmp_path_factory):
 @pytest.mark.parametrize("sequence", ["none", "path"])
 def test_a_calibration_learnt_on_one_run_is_applied_to_another_and_its_figures_are_decisions_csvs(
         tmp_path, learnt, sequence):
-    from vpr_voter.calibration import batch_evidence, load_calibration
+    from vpr_voter.stages.calibration import batch_evidence, load_calibration
     from vpr_voter.evaluation.ballots import load_ballot_bags
-    from vpr_voter.sequence import SequenceSettings, sequence_batch
+    from vpr_voter.stages.sequence import SequenceSettings, sequence_batch
     from vpr_voter.voting.vote import vote_batch
 
     bag, out = noisy_bag(tmp_path / "second", 2), tmp_path / "report"

@@ -23,7 +23,7 @@ from vpr_msgs_py.dataset import GROUND_TRUTH_TOPIC, QUERY_COMPRESSED_TOPIC, REFE
 from vpr_msgs_py.dataset_bags import read_map_poses, read_query_poses
 from vpr_msgs_py.stamps import stamp_to_ns
 from vpr_voter.dataset_import import main as import_main
-from vpr_voter.geometry import yaw_of
+from vpr_voter.stages.geometry import yaw_of
 
 
 def small_campus(tmp_path: Path, count: int = 12) -> tuple[Path, Path]:

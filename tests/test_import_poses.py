@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from vpr_voter.geometry import quaternion_from_yaw, rotation_angle, slerp, yaw_of
+from vpr_voter.stages.geometry import quaternion_from_yaw, rotation_angle, slerp, yaw_of
 from vpr_voter.importers.ground_truth import references_within
 from vpr_voter.importers.poses import (KeyframeSelector, PoseStream, enu_from_geodetic, headings_from_track,
                                        interpolate)

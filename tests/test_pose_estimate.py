@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from vpr_voter.pose_estimate import UNOBSERVED_VARIANCE, candidate_weights, estimate_pose
+from vpr_voter.stages.pose_estimate import UNOBSERVED_VARIANCE, candidate_weights, estimate_pose
 
 
 def planar(x: float, y: float, yaw: float = 0.0, z: float = 0.0):
@@ -115,7 +115,7 @@ def test_bad_arguments_are_refused():
 # ---- the covariance an EKF can weigh: spacing x probability (issue 25) ----
 
 def test_place_spacing_is_the_mean_distance_to_the_two_nearest_other_places():
-    from vpr_voter.pose_estimate import place_spacing
+    from vpr_voter.stages.pose_estimate import place_spacing
 
     poses = [planar(0, 0), planar(3, 0), planar(6, 0), None, planar(12, 0, z=50.0)]  # z does not count
     spacing = place_spacing(poses)

@@ -10,7 +10,7 @@ import pytest
 from helpers.ballot_bags import write_ballots
 from vpr_msgs_py.ballot import BallotData
 from vpr_voter.evaluation.cli import main as evaluate_main
-from vpr_voter.raw_confidence import ballot_margin, published_confidence
+from vpr_voter.stages.raw_confidence import ballot_margin, published_confidence
 from vpr_voter.synchroniser import SyncConfig
 from vpr_voter.voter_core import VoterCore, VotingSettings
 

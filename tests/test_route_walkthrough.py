@@ -1,7 +1,7 @@
 """Your own route, end to end: a robot's mapping run -> `vpr-import route` (map) -> a later run's query bag
 with ground truth from poses -> technique nodes on the map + voter with reference:=MAP -> a pose on
 /vpr/pose (geometry_msgs/PoseWithCovarianceStamped, frame `map`) near each query's true position, with
-the covariance `vpr_voter.pose_estimate` defines; and the flow with a calibration: step 3 learns it offline on
+the covariance `vpr_voter.stages.pose_estimate` defines; and the flow with a calibration: step 3 learns it offline on
 the query run (`vpr-evaluate --calibrate --sequence hmm`), step 4's voter loads it (`sequence:=hmm`,
 `calibration:=FILE`), and each frame's PlaceMatch.confidence is the evaluator's `probability` of that frame
 (`vpr-evaluate --calibration FILE` on the same query bag)."""
@@ -18,10 +18,10 @@ from helpers.graph import Graph, Recorder, wait_until_matched
 from helpers.robot_bag import campus_run
 from vpr_msgs_py.dataset_bags import read_query_poses, read_reference_poses
 from vpr_msgs_py.stamps import stamp_to_ns
-from vpr_voter.calibration import load_calibration
+from vpr_voter.stages.calibration import load_calibration
 from vpr_voter.dataset_import import main as import_main
 from vpr_voter.evaluation.cli import main as evaluate_main
-from vpr_voter.pose_estimate import estimate_pose
+from vpr_voter.stages.pose_estimate import estimate_pose
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.extended]
 ROUTE = ["--images", "/camera/image/compressed", "--poses", "/odom"]

@@ -15,7 +15,7 @@ from vpr_voter.evaluation.metrics import correct_matches, oracle_bound
 from vpr_voter.selection import (FOLDS, SelectionError, cross_validated_weights, fold_blocks, reciprocal_ranks,
                                   VOTER_KEY, select_ensemble, standard_error, technique_weights, truth_keys,
                                   write_voter_parameters)
-from vpr_voter.sequence import SequenceSettings, sequence_batch
+from vpr_voter.stages.sequence import SequenceSettings, sequence_batch
 from vpr_voter.voting.vote import vote_batch
 
 REPO = Path(__file__).resolve().parent.parent
@@ -244,7 +244,7 @@ def test_the_written_parameters_decide_live_as_the_search_measured(tmp_path, tie
     chosen configuration did in the search (its K read from ballot_depth, its voters, its weights, its
     tie-break chain)."""
     from vpr_msgs_py import BallotData
-    from vpr_voter.calibration import split_frames
+    from vpr_voter.stages.calibration import split_frames
     from vpr_voter.evaluation.ballots import load_ballot_bags
     from vpr_voter.synchroniser import SyncConfig
     from vpr_voter.voter_core import VoterCore, voting_settings

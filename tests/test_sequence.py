@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vpr_voter.sequence import SequenceError, SequenceSettings, SequenceStage, observations, sequence_batch
+from vpr_voter.stages.sequence import SequenceError, SequenceSettings, SequenceStage, observations, sequence_batch
 
 PLACES = 60
 BENCH = Path(__file__).resolve().parent.parent / "benchmarks" / "bench_sequence.py"
@@ -357,7 +357,7 @@ def test_warm_up_compiles_the_live_stage_before_its_first_frame(stage, kernels):
     cache), so that the voter's first frame does not wait for them; 'none' compiles nothing."""
     import subprocess
 
-    code = ("from vpr_voter import sequence as s; "
+    code = ("from vpr_voter.stages import sequence as s; "
             f"seconds = s.warm_up(s.SequenceSettings({stage!r})); assert seconds > 0; "
             "assert s.warm_up(s.SequenceSettings()) == 0; "
             f"print([len(getattr(s, k).signatures) for k in {kernels!r}])")

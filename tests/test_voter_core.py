@@ -93,7 +93,7 @@ def test_diagnostics_warn_on_every_problem_since_the_last_report_and_never_repor
 def test_the_sequence_stage_live_equals_the_batch_stage_offline_and_resets_on_a_stream_jump():
     from conftest import REPO
     from vpr_voter.evaluation.ballots import load_ballot_bags
-    from vpr_voter.sequence import SequenceSettings, sequence_batch
+    from vpr_voter.stages.sequence import SequenceSettings, sequence_batch
     from vpr_voter.voting.vote import vote_batch
 
     table = load_ballot_bags([REPO / "bags" / "corridor_ballots"], 5)
@@ -123,7 +123,7 @@ def test_the_sequence_stage_live_equals_the_batch_stage_offline_and_resets_on_a_
 
 
 def test_a_calibration_turns_the_confidence_into_a_probability(tmp_path):
-    from vpr_voter.calibration import Calibration, write_calibrations
+    from vpr_voter.stages.calibration import Calibration, write_calibrations
 
     calibration = Calibration("logistic", ("rule_confidence",), coefficients=(4.0,), intercept=-2.0,
                               configuration={"rule": "plurality", "sequence": "none", "k": 5})
@@ -140,7 +140,7 @@ def test_a_calibration_turns_the_confidence_into_a_probability(tmp_path):
 
 
 def test_the_time_the_sequence_stage_adds_is_measured_per_frame_and_reported_on_diagnostics():
-    from vpr_voter.sequence import SequenceSettings
+    from vpr_voter.stages.sequence import SequenceSettings
 
     settings = VotingSettings(rule="borda", sequence=SequenceSettings("path", 20))
     core = VoterCore(SyncConfig(voters=("hog", "sad"), reference_count=100), VotingSettings(rule="borda"))
@@ -176,7 +176,7 @@ def test_ballot_depth_votes_on_the_first_ids_of_each_ballot_only():
 
 
 def test_ballot_depth_picks_the_calibration_learned_for_that_k(tmp_path):
-    from vpr_voter.calibration import Calibration, write_calibrations
+    from vpr_voter.stages.calibration import Calibration, write_calibrations
 
     entries = [Calibration("constant", (), intercept=p, configuration={"rule": "plurality", "sequence": "none", "k": k})
                for k, p in ((5, 0.25), (20, 0.75))]
@@ -190,7 +190,7 @@ def test_ballot_depth_picks_the_calibration_learned_for_that_k(tmp_path):
 
 
 def test_a_calibration_learned_for_other_sequence_settings_or_voters_is_named_in_a_warning(tmp_path):
-    from vpr_voter.calibration import Calibration, write_calibrations
+    from vpr_voter.stages.calibration import Calibration, write_calibrations
     from vpr_voter.voter_core import calibration_warning
 
     learned = {"rule": "borda", "sequence": "path", "k": 5, "techniques": ["hog", "sad"],
@@ -211,7 +211,7 @@ def test_a_calibration_learned_for_other_sequence_settings_or_voters_is_named_in
 
 
 def test_calibrated_frames_whose_ballots_are_longer_than_the_calibrations_k_are_counted(tmp_path):
-    from vpr_voter.calibration import Calibration, write_calibrations
+    from vpr_voter.stages.calibration import Calibration, write_calibrations
 
     path = tmp_path / "calibration.json"
     write_calibrations(path, [Calibration("constant", (), intercept=0.5,
@@ -238,7 +238,7 @@ def test_the_hmm_without_a_reference_count_refuses_its_frames_until_the_count_is
     """Before: sequence:=hmm with neither reference nor reference_count, and ballots stating no count, raised
     ValueError on the first frame, which killed the voter."""
     from vpr_voter.voting.result import NO_DECISION
-    from vpr_voter.sequence import SequenceSettings
+    from vpr_voter.stages.sequence import SequenceSettings
 
     settings = VotingSettings(rule="borda", sequence=SequenceSettings("hmm"))
     core = VoterCore(SyncConfig(voters=("hog", "sad")), settings)
@@ -258,7 +258,7 @@ def test_a_frame_every_technique_abstained_on_gets_no_outcome(sequence):
     """Before: a frame of empty ballots reaching the core got the sequence stage's winner from earlier frames,
     with a confidence and a pose (path, hmm), or an outcome without a decision (none); a frame of no ballots
     raised VotingInputError."""
-    from vpr_voter.sequence import SequenceSettings
+    from vpr_voter.stages.sequence import SequenceSettings
     from vpr_voter.synchroniser import Decision
 
     poses = [(float(i), 0.0, 0.0, 0.0, 0.0, 0.0, 1.0) for i in range(100)]
@@ -327,7 +327,7 @@ def scored(stamp, technique, ids, scores):
 
 
 def test_the_margin_of_one_ballot_is_its_best_gap_as_a_share_of_its_score_range():
-    from vpr_voter.raw_confidence import ballot_margin
+    from vpr_voter.stages.raw_confidence import ballot_margin
 
     assert ballot_margin([0.9, 0.8, 0.5]) == pytest.approx(0.25)
     assert ballot_margin([-0.2, -0.3, -0.6]) == pytest.approx(0.25)  # negated distances (sad): offsets do not matter
@@ -379,7 +379,7 @@ def test_the_pose_covariance_grows_as_the_confidence_falls_and_comes_from_the_ma
 
 
 def test_min_confidence_without_a_calibration_is_warned_about_with_how_to_get_a_probability(tmp_path):
-    from vpr_voter.calibration import Calibration, write_calibrations
+    from vpr_voter.stages.calibration import Calibration, write_calibrations
     from vpr_voter.voter_core import min_confidence_warning
 
     warning = min_confidence_warning({**DEFAULTS, "min_confidence": 0.5})

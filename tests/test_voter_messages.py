@@ -10,7 +10,7 @@ pytestmark = pytest.mark.ros  # the rclpy message types (built by `make`), not a
 
 
 def outcome(poses=None, sequence=None):
-    from vpr_voter.sequence import SequenceSettings
+    from vpr_voter.stages.sequence import SequenceSettings
 
     settings = VotingSettings(rule="borda", ranking_size=2, sequence=sequence or SequenceSettings())
     core = VoterCore(SyncConfig(voters=("hog", "sad", "cohog"), reference_count=100), settings, poses)
@@ -35,7 +35,7 @@ def test_a_place_match_carries_the_decision_the_cut_ranking_and_who_voted():
 
 
 def test_the_sequence_stage_fills_its_fields():
-    from vpr_voter.sequence import SequenceSettings
+    from vpr_voter.stages.sequence import SequenceSettings
     from vpr_voter.voter_messages import place_match
 
     msg = place_match(outcome(sequence=SequenceSettings("path", sequence_length=3)), latency_s=0.0)

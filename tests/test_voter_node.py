@@ -277,7 +277,7 @@ def test_the_sequence_stage_runs_live_and_resets_on_its_service(graph, feeder):
 
 
 def test_ballot_depth_and_a_calibration_for_other_settings_in_the_live_voter(graph, feeder, tmp_path):
-    from vpr_voter.calibration import Calibration, write_calibrations
+    from vpr_voter.stages.calibration import Calibration, write_calibrations
 
     calibration = tmp_path / "calibration.json"
     write_calibrations(calibration, [Calibration("constant", (), intercept=0.6, configuration={

@@ -44,7 +44,7 @@ def campus_folder() -> Path:
     if campus_is_real():
         return CAMPUS
     from vpr_msgs_py.dataset_bags import read_reference_map
-    from vpr_voter.geometry import yaw_of
+    from vpr_voter.stages.geometry import yaw_of
 
     scratch = Path(tempfile.mkdtemp(prefix="vpr-tests-"))
     atexit.register(shutil.rmtree, scratch, ignore_errors=True)

@@ -47,7 +47,7 @@ import numpy as np
 
 from vpr_voter.voting.profile import parse_tie_break
 from vpr_voter.voting.result import NO_DECISION
-from vpr_voter.sequence import SequenceSettings, sequence_batch
+from vpr_voter.stages.sequence import SequenceSettings, sequence_batch
 from vpr_voter.voting.vote import vote_batch
 
 MAX_TECHNIQUES = 16  # 65,535 subsets; beyond that the search is refused

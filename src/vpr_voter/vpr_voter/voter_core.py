@@ -7,7 +7,7 @@ The decision of a frame is the sequence stage's winner when a stage runs, else t
 confidence is the calibrated P(correct) when a calibration is loaded, else the stage's (or the
 rule's) own, except for a frame decided by one ballot (one technique voting, the others missing or
 abstaining): there every rule's own confidence is 1 (its winner beats every place in a profile of one
-voter), so the confidence is that ballot's margin (`vpr_voter.raw_confidence`). None of these raw confidences is a
+voter), so the confidence is that ballot's margin (`vpr_voter.stages.raw_confidence`). None of these raw confidences is a
 probability (`min_confidence_warning`). The stage forgets the past when the stream jumps (the
 synchroniser resets) and on `reset_sequence()`.
 
@@ -28,11 +28,11 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from vpr_msgs_py.ballot import BallotData
-from vpr_voter.calibration import Calibration, frame_evidence, load_calibration
-from vpr_voter.raw_confidence import ballot_margin
+from vpr_voter.stages.calibration import Calibration, frame_evidence, load_calibration
+from vpr_voter.stages.raw_confidence import ballot_margin
 from vpr_voter.latency import LatencyWindow
 from vpr_voter.voting.result import NO_DECISION, VoteResult
-from vpr_voter.sequence import SequenceResult, SequenceSettings, SequenceStage
+from vpr_voter.stages.sequence import SequenceResult, SequenceSettings, SequenceStage
 from vpr_voter.synchroniser import NS_PER_S, Decision, SyncConfig, Synchroniser
 from vpr_voter.voting.vote import vote
 from vpr_voter.voting.weights import parse_weights, weights_for
@@ -65,7 +65,7 @@ class Outcome:
     result: VoteResult
     ranking: np.ndarray  # the rule's fused ranking cut to ranking_size
     ranking_scores: np.ndarray
-    pose: Any | None  # vpr_voter.pose_estimate.PoseEstimate
+    pose: Any | None  # vpr_voter.stages.pose_estimate.PoseEstimate
     sequence: SequenceResult | None = None
     sequence_ranking: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # cut to ranking_size
     sequence_scores: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -213,7 +213,7 @@ class VoterCore:
         self.settings = settings
         self.poses = poses if poses and any(p is not None for p in poses) else None
         if self.poses is not None:
-            from vpr_voter.pose_estimate import place_spacing
+            from vpr_voter.stages.pose_estimate import place_spacing
 
             self.spacing = place_spacing(self.poses)  # once per map: every pose's covariance reads it
         self.counts: Counter = Counter()
@@ -224,7 +224,7 @@ class VoterCore:
     @property
     def position_scale(self) -> float:
         """The pose covariance's position scale: the calibration's when it has one (`pose_estimate`)."""
-        from vpr_voter.pose_estimate import DEFAULT_POSITION_SCALE
+        from vpr_voter.stages.pose_estimate import DEFAULT_POSITION_SCALE
 
         calibration = self.settings.calibration
         return calibration.position_scale if calibration is not None and calibration.position_scale else DEFAULT_POSITION_SCALE
@@ -303,7 +303,7 @@ class VoterCore:
         pose = None
         if self.poses is not None and winner >= 0:
             if confidence >= s.min_confidence:
-                from vpr_voter.pose_estimate import estimate_pose
+                from vpr_voter.stages.pose_estimate import estimate_pose
 
                 pose = estimate_pose(ranking, scores, self.poses, candidates=s.pose_candidates,
                                      position_sigma_floor=s.position_sigma_floor, yaw_sigma_floor=s.yaw_sigma_floor,

@@ -32,7 +32,7 @@ from vpr_msgs_py.managed_node import ManagedNode
 from vpr_msgs_py.node_main import NodeStartError, run_node
 from vpr_msgs_py.parameters import help_text
 from vpr_voter.latency import LatencyWindow
-from vpr_voter.sequence import warm_up as warm_up_sequence
+from vpr_voter.stages.sequence import warm_up as warm_up_sequence
 from vpr_voter.voter_core import (Recorder, VoterCore, calibration_warning, min_confidence_warning, open_voting_warning,
                                   read_map, sync_config, voting_settings)
 from vpr_voter.voter_diagnostics import VoterDiagnostics

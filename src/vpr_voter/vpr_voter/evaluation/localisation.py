@@ -23,7 +23,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from vpr_voter.geometry import as_poses, planar_distance, wrap, yaw_of
+from vpr_voter.stages.geometry import as_poses, planar_distance, wrap, yaw_of
 
 RADII_M = (5.0, 10.0, 25.0)
 ANGLE_DEG = 30.0
@@ -163,7 +163,7 @@ def posed_run(bags: Sequence, map_bag, table, short_reads=None) -> PosedRun | No
 def fit_position_scale(winners: np.ndarray, correct: np.ndarray, posed: PosedRun) -> float | None:
     """The position scale s of the module's definition over the frames where `correct` (F,) holds, or None
     when none of them has a posed decision, a true pose and a spacing > 0."""
-    from vpr_voter.pose_estimate import place_spacing
+    from vpr_voter.stages.pose_estimate import place_spacing
 
     winners = np.asarray(winners, np.int64)
     error, _ = decision_errors(winners, posed.truth, posed.places)

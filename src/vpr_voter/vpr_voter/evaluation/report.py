@@ -23,7 +23,7 @@ from vpr_voter.evaluation.html import write_html
 from vpr_voter.evaluation.metrics import (RECALL_NS, answered, correct_matches, extended_precision, oracle_bound,
                                           pr_curve, recall_at_n, threshold_at_precision)
 from vpr_voter.evaluation.output import cannot_write, check_output, commit, new_staging
-from vpr_voter.raw_confidence import published_confidence
+from vpr_voter.stages.raw_confidence import published_confidence
 from vpr_voter.voting.result import BatchResult
 from vpr_voter.voting.rules import RULES
 from vpr_voter.voting.vote import DEFAULT_FALLBACK_RULE, vote_batch

@@ -24,15 +24,15 @@ from typing import Any, Callable
 
 import numpy as np
 
-from vpr_voter.calibration import (METHODS, Calibration, CalibrationError, batch_evidence, fit_calibration,
+from vpr_voter.stages.calibration import (METHODS, Calibration, CalibrationError, batch_evidence, fit_calibration,
                                    load_calibration, reliability, split_frames, write_calibrations)
 from vpr_voter.evaluation.ballots import BallotTable, EvaluationError
 from vpr_voter.evaluation.localisation import PosedRun, fit_position_scale
 from vpr_voter.evaluation.metrics import correct_matches
-from vpr_voter.raw_confidence import published_confidence
+from vpr_voter.stages.raw_confidence import published_confidence
 from vpr_voter.voting.rules import PAPER_RULES
 from vpr_voter.selection import SelectionError, select_ensemble, write_voter_parameters
-from vpr_voter.sequence import SEQUENCE_STAGES, SequenceError, SequenceSettings, sequence_batch
+from vpr_voter.stages.sequence import SEQUENCE_STAGES, SequenceError, SequenceSettings, sequence_batch
 from vpr_voter.voting.vote import vote_batch
 
 DIGITS = 6

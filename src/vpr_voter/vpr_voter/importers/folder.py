@@ -21,7 +21,7 @@ from pathlib import Path
 
 from vpr_msgs_py.bags import BagWriter
 from vpr_msgs_py.dataset import REFERENCE_TOPIC, query_stamp_ns, reference_stamp_ns
-from vpr_voter.geometry import quaternion_from_yaw
+from vpr_voter.stages.geometry import quaternion_from_yaw
 from vpr_voter.importers import messages
 from vpr_voter.importers.errors import DatasetImportError, ImportSummary
 from vpr_voter.importers.files import decoded, image_files, image_format

@@ -7,7 +7,7 @@ from typing import Sequence
 
 import numpy as np
 
-from vpr_voter.geometry import as_poses, wrap, yaw_of
+from vpr_voter.stages.geometry import as_poses, wrap, yaw_of
 
 
 class PlacesNear:

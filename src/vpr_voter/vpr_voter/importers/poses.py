@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vpr_voter.geometry import planar_distance, quaternion_from_yaw, rotation_angle, slerp
+from vpr_voter.stages.geometry import planar_distance, quaternion_from_yaw, rotation_angle, slerp
 
 WGS84_A = 6_378_137.0
 WGS84_E2 = 6.69437999014e-3

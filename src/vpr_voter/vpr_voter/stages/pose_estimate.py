@@ -45,7 +45,7 @@ from typing import Sequence
 
 import numpy as np
 
-from vpr_voter.geometry import as_poses, euler, wrap
+from vpr_voter.stages.geometry import as_poses, euler, wrap
 
 
 UNOBSERVED_VARIANCE = 1e6  # z, roll, pitch: m^2 / rad^2 that no VPR match measures

@@ -44,7 +44,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from vpr_voter.voting.result import NO_DECISION, BatchResult, VoteResult
-from vpr_voter.sequence import observations
+from vpr_voter.stages.sequence import observations
 
 FORMAT = "vpr-ensemble calibration 1"
 FEATURES: tuple[str, ...] = ("rule_confidence", "margin", "agreement", "sequence_score", "vote_agreement",
