@@ -29,7 +29,7 @@ BALLOTS_BAG = REPO / "bags" / "corridor_ballots"
 # the rules it warms first).
 WARM = ["from vpr_voter.voting.rules import PAPER_RULES; from vpr_voter.voting.vote import DEFAULT_FALLBACK_RULE, rules_to_compile, "
         "warm_up; warm_up(rules_to_compile(PAPER_RULES, DEFAULT_FALLBACK_RULE))",
-        "from vpr_voter.voter_interface import VOTER_PARAMETERS; from vpr_voter.voting.vote import rules_to_compile, warm_up; "
+        "from vpr_voter.node.interface import VOTER_PARAMETERS; from vpr_voter.voting.vote import rules_to_compile, warm_up; "
         "d = {p.name: p.default for p in VOTER_PARAMETERS}; "
         "warm_up(rules_to_compile([d['rule']], d['fallback_rule']), parallel=False)"]
 
@@ -48,7 +48,7 @@ def memory(pid: int) -> dict[str, float]:
 
 def voter_start(rule: str, fallback: str, cache: Path, limit_s: float = 600.0) -> dict[str, float]:
     """Seconds from the voter's process start to its activation, its memory then, and whether it said it compiles."""
-    argv = [sys.executable, "-m", "vpr_voter.voter_node", "--ros-args", "-p", f"rule:={rule}",
+    argv = [sys.executable, "-m", "vpr_voter.node.voter_node", "--ros-args", "-p", f"rule:={rule}",
             "-p", f"fallback_rule:={fallback}", "--log-level", "info"]
     start = time.perf_counter()
     proc = subprocess.Popen(argv, env=env_with(cache), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -137,7 +137,7 @@ def main() -> int:
     rows.append(("peak RSS: + import numba", f"{peak_mib('import numpy, numba'):.0f} MiB", ""))
     rows.append(("peak RSS: + import rclpy, rclpy.init()", f"{peak_mib('import numpy, rclpy; rclpy.init()'):.0f} MiB", ""))
     rows.append(("peak RSS: numba + rclpy + the voter's modules",
-                 f"{peak_mib('import numpy, numba, rclpy; rclpy.init(); import vpr_voter.voter_node'):.0f} MiB", ""))
+                 f"{peak_mib('import numpy, numba, rclpy; rclpy.init(); import vpr_voter.node.voter_node'):.0f} MiB", ""))
     width = max(len(r[0]) for r in rows)
     print(f"{'what':<{width}}  {'median (range) of ' + str(args.repeats):<24}  note")
     for what, value, note in rows:

@@ -180,7 +180,7 @@ class Probes:
                 cv2.imwrite(str(self.map_folder / f"{i}.png"), rng.integers(0, 255, (60, 80, 3), np.uint8))
 
     def voter(self, name: str, **params: Any):
-        return self.procs.start(name, node_argv("vpr_voter.voter_node", {**params}, {"__node": "voter"}), self.env)
+        return self.procs.start(name, node_argv("vpr_voter.node.voter_node", {**params}, {"__node": "voter"}), self.env)
 
     def technique(self, name: str, **params: Any):
         return self.procs.start(name, node_argv("vpr_technique_nodes.technique_node",

@@ -250,8 +250,8 @@ def test_a_calibration_that_would_publish_a_confidence_outside_0_1_is_refused(tm
 
 
 def test_the_voter_refuses_such_a_calibration_at_start_and_at_run_time(tmp_path):
-    from vpr_voter.voter_core import voting_settings
-    from vpr_voter.voter_interface import VOTER_PARAMETERS
+    from vpr_voter.node.core import voting_settings
+    from vpr_voter.node.interface import VOTER_PARAMETERS
 
     path = tmp_path / "c.json"
     path.write_text(json.dumps({**HEAD, "calibrations": [{"method": "constant", "features": [], "probability": 7.5,

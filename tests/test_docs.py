@@ -26,7 +26,7 @@ def test_the_ros_interface_section_is_the_nodes_tables():
 
 def test_every_parameter_of_both_nodes_is_documented():
     from vpr_technique_nodes.technique_interface import COMMON_PARAMETERS
-    from vpr_voter.voter_interface import VOTER_PARAMETERS
+    from vpr_voter.node.interface import VOTER_PARAMETERS
 
     text = INTERFACE.read_text()
     assert all(f"| `{p.name}` |" in text for p in VOTER_PARAMETERS + COMMON_PARAMETERS)

@@ -3,7 +3,7 @@ import pytest
 
 from vpr_msgs_py.parameters import Param, ParameterError, check, help_text, markdown_table, refusal
 from vpr_technique_nodes.technique_interface import COMMON_PARAMETERS, technique_parameters
-from vpr_voter.voter_interface import VOTER_PARAMETERS
+from vpr_voter.node.interface import VOTER_PARAMETERS
 
 
 def test_values_are_checked_against_type_range_choices_and_validator():

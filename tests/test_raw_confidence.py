@@ -11,8 +11,8 @@ from helpers.ballot_bags import write_ballots
 from vpr_msgs_py.ballot import BallotData
 from vpr_voter.evaluation.cli import main as evaluate_main
 from vpr_voter.stages.raw_confidence import ballot_margin, published_confidence
-from vpr_voter.synchroniser import SyncConfig
-from vpr_voter.voter_core import VoterCore, VotingSettings
+from vpr_voter.node.synchroniser import SyncConfig
+from vpr_voter.node.core import VoterCore, VotingSettings
 
 
 def test_a_frame_decided_by_one_ballot_gets_its_margin_and_the_others_the_rules_confidence():

@@ -199,7 +199,7 @@ def test_the_parameters_file_is_the_voters(tmp_path):
     parameters = yaml.safe_load(path.read_text())[VOTER_KEY]["ros__parameters"]
     assert parameters["rule"] == s.best.rule and parameters["voters"] == list(s.best.techniques)
     assert parameters["ballot_depth"] == s.best.k  # the voter votes at the chosen K whatever the ballots' length
-    from vpr_voter.voter_interface import VOTER_PARAMETERS
+    from vpr_voter.node.interface import VOTER_PARAMETERS
 
     assert set(parameters) <= {p.name for p in VOTER_PARAMETERS}
     if s.best.weights:
@@ -246,9 +246,9 @@ def test_the_written_parameters_decide_live_as_the_search_measured(tmp_path, tie
     from vpr_msgs_py import BallotData
     from vpr_voter.stages.calibration import split_frames
     from vpr_voter.evaluation.ballots import load_ballot_bags
-    from vpr_voter.synchroniser import SyncConfig
-    from vpr_voter.voter_core import VoterCore, voting_settings
-    from vpr_voter.voter_interface import VOTER_PARAMETERS
+    from vpr_voter.node.synchroniser import SyncConfig
+    from vpr_voter.node.core import VoterCore, voting_settings
+    from vpr_voter.node.interface import VOTER_PARAMETERS
 
     table = load_ballot_bags([BALLOTS], 20)
     learn, held = split_frames(len(table.ids), "blocks")
@@ -338,6 +338,6 @@ def test_the_search_includes_the_sequence_stage_and_a_stage_that_clearly_wins_is
     if s.best.stage.enabled:
         assert {n: parameters[n] for n in ("sequence_length", "velocity_min", "hmm_band", "hmm_floor")} == \
             {n: getattr(s.best.stage, n) for n in ("sequence_length", "velocity_min", "hmm_band", "hmm_floor")}
-    from vpr_voter.voter_interface import VOTER_PARAMETERS
+    from vpr_voter.node.interface import VOTER_PARAMETERS
 
     assert set(parameters) <= {p.name for p in VOTER_PARAMETERS}

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from vpr_msgs_py import BallotData
-from vpr_voter.synchroniser import SyncConfig, Synchroniser
+from vpr_voter.node.synchroniser import SyncConfig, Synchroniser
 
 
 S = 1_000_000_000  # ns per second
@@ -121,7 +121,7 @@ def test_invalid_configuration_is_refused():
 
 
 def test_latency_window_keeps_the_last_samples_in_fixed_memory():
-    from vpr_voter.latency import LatencyWindow
+    from vpr_voter.node.latency import LatencyWindow
 
     window = LatencyWindow(4)
     assert window.percentile(99) == 0.0 and len(window) == 0
@@ -273,9 +273,9 @@ def test_configuration_changes_apply_from_the_next_ballot():
 
 def test_twenty_thousand_made_up_names_keep_the_tracked_techniques_and_the_statuses_bounded():
     """Before: 20,000 random names grew the voter by 28 MiB and one /diagnostics array to 5,727 statuses."""
-    from vpr_voter.latency import LatencyWindow
-    from vpr_voter.voter_core import VoterCore, VotingSettings
-    from vpr_voter.voter_diagnostics import VoterDiagnostics
+    from vpr_voter.node.latency import LatencyWindow
+    from vpr_voter.node.core import VoterCore, VotingSettings
+    from vpr_voter.node.diagnostics import VoterDiagnostics
 
     core = VoterCore(SyncConfig(timeout=0.5), VotingSettings(rule="plurality"))
     sync, cap = core.sync, core.sync.config.max_techniques
@@ -320,7 +320,7 @@ def test_a_configured_voter_is_tracked_whatever_the_made_up_names_did():
 
 
 def test_a_technique_name_longer_than_the_limit_is_not_tracked():
-    from vpr_voter.synchroniser import MAX_NAME_CHARS
+    from vpr_voter.node.synchroniser import MAX_NAME_CHARS
 
     sync = Synchroniser(SyncConfig(timeout=0.5))
     assert sync.add(ballot(100 * S, "x" * (MAX_NAME_CHARS + 1)), 0.0) == [] and not sync.tracked
@@ -347,7 +347,7 @@ def test_a_rogue_first_ballot_does_not_fix_the_reference_set(voters, rogue):
 
 
 def test_a_one_technique_graph_learns_its_reference_set_over_the_first_frames():
-    from vpr_voter.synchroniser import LEARN_FRAMES
+    from vpr_voter.node.synchroniser import LEARN_FRAMES
 
     sync = Synchroniser(SyncConfig(timeout=0.5))
     out, now = [], 0.0
@@ -420,9 +420,9 @@ def test_two_techniques_hold_the_stamp_jump_check_between_them():
 
 
 def test_two_publishers_under_one_name_are_counted_and_warned():
-    from vpr_voter.latency import LatencyWindow
-    from vpr_voter.voter_core import VoterCore, VotingSettings
-    from vpr_voter.voter_diagnostics import VoterDiagnostics
+    from vpr_voter.node.latency import LatencyWindow
+    from vpr_voter.node.core import VoterCore, VotingSettings
+    from vpr_voter.node.diagnostics import VoterDiagnostics
 
     core = VoterCore(SyncConfig(voters=TECHNIQUES, timeout=0.5), VotingSettings(rule="plurality"))
     diagnostics = VoterDiagnostics("/voter")

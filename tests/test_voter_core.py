@@ -6,11 +6,11 @@ import pytest
 import numpy as np
 
 from vpr_msgs_py import BallotData
-from vpr_voter.latency import LatencyWindow
-from vpr_voter.synchroniser import SyncConfig
-from vpr_voter.voter_core import VoterCore, VotingSettings, record_line, sync_config, voting_settings
-from vpr_voter.voter_diagnostics import VoterDiagnostics
-from vpr_voter.voter_interface import VOTER_PARAMETERS
+from vpr_voter.node.latency import LatencyWindow
+from vpr_voter.node.synchroniser import SyncConfig
+from vpr_voter.node.core import VoterCore, VotingSettings, record_line, sync_config, voting_settings
+from vpr_voter.node.diagnostics import VoterDiagnostics
+from vpr_voter.node.interface import VOTER_PARAMETERS
 from vpr_voter.voting.vote import vote
 
 DEFAULTS = {p.name: (list(p.default) if p.kind == "str_list" else p.default) for p in VOTER_PARAMETERS}
@@ -191,7 +191,7 @@ def test_ballot_depth_picks_the_calibration_learned_for_that_k(tmp_path):
 
 def test_a_calibration_learned_for_other_sequence_settings_or_voters_is_named_in_a_warning(tmp_path):
     from vpr_voter.stages.calibration import Calibration, write_calibrations
-    from vpr_voter.voter_core import calibration_warning
+    from vpr_voter.node.core import calibration_warning
 
     learned = {"rule": "borda", "sequence": "path", "k": 5, "techniques": ["hog", "sad"],
                "sequence_settings": {"sequence": "path", "sequence_length": 5, "velocity_min": 0.8, "velocity_max": 1.2,
@@ -259,7 +259,7 @@ def test_a_frame_every_technique_abstained_on_gets_no_outcome(sequence):
     with a confidence and a pose (path, hmm), or an outcome without a decision (none); a frame of no ballots
     raised VotingInputError."""
     from vpr_voter.stages.sequence import SequenceSettings
-    from vpr_voter.synchroniser import Decision
+    from vpr_voter.node.synchroniser import Decision
 
     poses = [(float(i), 0.0, 0.0, 0.0, 0.0, 0.0, 1.0) for i in range(100)]
     core = VoterCore(SyncConfig(voters=("hog", "sad"), reference_count=100),
@@ -276,7 +276,7 @@ def test_a_frame_every_technique_abstained_on_gets_no_outcome(sequence):
 
 def test_the_record_file_on_a_full_disk_stops_recording_once_and_the_voter_goes_on(tmp_path):
     """Before: record:=FILE on a full disk raised OSError (No space left on device) at a write: the voter died."""
-    from vpr_voter.voter_core import Recorder
+    from vpr_voter.node.core import Recorder
 
     core = VoterCore(SyncConfig(voters=("hog",)), VotingSettings(rule="plurality"))
     outcomes = [o for stamp in range(3) for o in core.add(ballot(stamp, "hog", [stamp + 1]), 0.0)]
@@ -295,7 +295,7 @@ def test_the_record_file_on_a_full_disk_stops_recording_once_and_the_voter_goes_
 
 
 def test_any_node_may_vote_without_voters_and_the_warning_says_how_to_restrict_it():
-    from vpr_voter.voter_core import open_voting_warning
+    from vpr_voter.node.core import open_voting_warning
 
     warning = open_voting_warning({**DEFAULTS, "voters": []})
     assert "any node on the domain may vote" in warning and "-p voters:=[hog,sad]" in warning
@@ -304,7 +304,7 @@ def test_any_node_may_vote_without_voters_and_the_warning_says_how_to_restrict_i
 
 def test_a_damaged_map_bag_is_named_without_quoting_its_files(tmp_path):
     """Before: reference:=BAG with a damaged metadata.yaml answered with the file's lines (rosbags quotes them)."""
-    from vpr_voter.voter_core import read_map
+    from vpr_voter.node.core import read_map
 
     bag = tmp_path / "map"
     bag.mkdir()
@@ -380,7 +380,7 @@ def test_the_pose_covariance_grows_as_the_confidence_falls_and_comes_from_the_ma
 
 def test_min_confidence_without_a_calibration_is_warned_about_with_how_to_get_a_probability(tmp_path):
     from vpr_voter.stages.calibration import Calibration, write_calibrations
-    from vpr_voter.voter_core import min_confidence_warning
+    from vpr_voter.node.core import min_confidence_warning
 
     warning = min_confidence_warning({**DEFAULTS, "min_confidence": 0.5})
     assert "min_confidence 0.5" in warning and "not a probability" in warning

@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 
 from vpr_msgs_py import BallotData
-from vpr_voter.synchroniser import SyncConfig
-from vpr_voter.voter_core import VoterCore, VotingSettings
+from vpr_voter.node.synchroniser import SyncConfig
+from vpr_voter.node.core import VoterCore, VotingSettings
 
 pytestmark = pytest.mark.ros  # the rclpy message types (built by `make`), not a graph
 
@@ -23,7 +23,7 @@ def outcome(poses=None, sequence=None):
 
 
 def test_a_place_match_carries_the_decision_the_cut_ranking_and_who_voted():
-    from vpr_voter.voter_messages import place_match
+    from vpr_voter.node.messages import place_match
 
     msg = place_match(outcome(), latency_s=0.004)
     assert (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id) == (1_600_000_000, 5, "camera")
@@ -36,7 +36,7 @@ def test_a_place_match_carries_the_decision_the_cut_ranking_and_who_voted():
 
 def test_the_sequence_stage_fills_its_fields():
     from vpr_voter.stages.sequence import SequenceSettings
-    from vpr_voter.voter_messages import place_match
+    from vpr_voter.node.messages import place_match
 
     msg = place_match(outcome(sequence=SequenceSettings("path", sequence_length=3)), latency_s=0.0)
     assert msg.sequence == "path" and msg.sequence_ranking[0] == msg.reference_id == 7
@@ -44,7 +44,7 @@ def test_the_sequence_stage_fills_its_fields():
 
 
 def test_a_pose_is_the_matched_places_in_the_map_frame_with_its_covariance():
-    from vpr_voter.voter_messages import pose_with_covariance
+    from vpr_voter.node.messages import pose_with_covariance
 
     poses = [(float(i), 2.0 * i, 0.0, 0.0, 0.0, 0.0, 1.0) for i in range(100)]
     result = outcome(poses)

@@ -245,8 +245,8 @@ def test_params_file_works_and_two_voters_on_one_match_topic_are_warned_about(gr
     params = tmp_path / "voter.yaml"
     params.write_text("voter_a:\n  ros__parameters:\n    rule: borda\n    voters: [hog]\n"
                       "voter_b:\n  ros__parameters:\n    rule: plurality\n    voters: [hog]\n")
-    graph.start("voter_a", "vpr_voter.voter_node", "--ros-args", "-r", "__node:=voter_a", "--params-file", str(params))
-    graph.start("voter_b", "vpr_voter.voter_node", "--ros-args", "-r", "__node:=voter_b", "--params-file", str(params))
+    graph.start("voter_a", "vpr_voter.node.voter_node", "--ros-args", "-r", "__node:=voter_a", "--params-file", str(params))
+    graph.start("voter_b", "vpr_voter.node.voter_node", "--ros-args", "-r", "__node:=voter_b", "--params-file", str(params))
     feeder.wait_for_voter(2)
     feeder.frames(START, 2, techniques=["hog"])
     feeder.recorder.wait_for(lambda: len(feeder.matches()) >= 4, 20, "both voters' decisions")
@@ -307,7 +307,7 @@ def test_the_chosen_ensembles_file_applies_to_a_voter_in_a_namespace(graph, tmp_
     chosen = Selection(Configuration(("hog", "sad"), "borda", 5), 0.9, 0.9, ("hog", 0.8), {}, 1.0, 1, 0.0)
     path = tmp_path / "ensemble.yaml"
     write_voter_parameters(path, chosen, "the first half", "the second half")
-    graph.start("voter", "vpr_voter.voter_node", "--ros-args", "-r", "__ns:=/robot1", "--params-file", str(path))
+    graph.start("voter", "vpr_voter.node.voter_node", "--ros-args", "-r", "__ns:=/robot1", "--params-file", str(path))
     deadline = time.monotonic() + 120
     while "configured:" not in graph.log("voter") and time.monotonic() < deadline:
         time.sleep(0.2)

@@ -39,7 +39,7 @@ class Graph:
                           *params(cache_dir="none", **values))
 
     def voter(self, name: str, **values) -> subprocess.Popen:
-        return self.start(name, "vpr_voter.voter_node", "--ros-args", "-r", f"__node:={name}", *params(**values))
+        return self.start(name, "vpr_voter.node.voter_node", "--ros-args", "-r", f"__node:={name}", *params(**values))
 
     def log(self, name: str) -> str:
         return (self.logs / f"{name}.log").read_text()

@@ -60,7 +60,7 @@ GRAPH_KEYS = ("node", "remappings")  # per-node keys that are not ROS parameters
 # (package, executable) -> the module whose main() it runs (the console_scripts of src/*/setup.cfg)
 MODULES = {
     ("vpr_technique_nodes", "technique"): "vpr_technique_nodes.technique_node",
-    ("vpr_voter", "voter"): "vpr_voter.voter_node",
+    ("vpr_voter", "voter"): "vpr_voter.node.voter_node",
     ("vpr_voter", "play"): "vpr_voter.player",
 }
 TECHNIQUE = ("vpr_technique_nodes", "technique")
@@ -259,15 +259,15 @@ def technique_table(what: str, technique: Any) -> tuple[Param, ...]:
 
 
 def voter_table() -> tuple[Param, ...]:
-    """The parameters the voter node declares (vpr_voter.voter_interface)."""
-    from vpr_voter.voter_interface import VOTER_PARAMETERS
+    """The parameters the voter node declares (vpr_voter.node.interface)."""
+    from vpr_voter.node.interface import VOTER_PARAMETERS
 
     return VOTER_PARAMETERS
 
 
 def voter_renamed() -> Mapping[str, str]:
-    """Names the voter no longer has, with what to use (vpr_voter.voter_interface)."""
-    from vpr_voter.voter_interface import RENAMED_PARAMETERS
+    """Names the voter no longer has, with what to use (vpr_voter.node.interface)."""
+    from vpr_voter.node.interface import RENAMED_PARAMETERS
 
     return RENAMED_PARAMETERS
 

@@ -16,9 +16,9 @@ from collections import Counter
 from typing import Sequence
 
 from vpr_msgs_py.diagnostics import Status
-from vpr_voter.latency import LatencyWindow
-from vpr_voter.synchroniser import FRAME_COUNTS, TECHNIQUE_COUNTS
-from vpr_voter.voter_core import VoterCore
+from vpr_voter.node.latency import LatencyWindow
+from vpr_voter.node.synchroniser import FRAME_COUNTS, TECHNIQUE_COUNTS
+from vpr_voter.node.core import VoterCore
 
 TECHNIQUE_PROBLEMS = ("missing", "late", "duplicate", "wrong_reference_set", "unexpected", "stamp_jump",
                       "malformed", "oversized", "two_sources")

@@ -8,7 +8,7 @@ does both at start. Subscribes vpr_msgs/Ballot on `vpr/ballots`; publishes vpr_m
 `vpr/place_match`, geometry_msgs/PoseWithCovarianceStamped on `vpr/pose` (with a posed map) and
 diagnostic_msgs/DiagnosticArray on /diagnostics (1 Hz). Topic names are relative, so a namespace
 (`-r __ns:=/robot1`) moves them. Every parameter is applied from the next frame or refused with the
-reason (see `voter_interface.VOTER_PARAMETERS` and `--help`).
+reason (see `interface.VOTER_PARAMETERS` and `--help`).
 """
 from __future__ import annotations
 
@@ -31,13 +31,13 @@ from vpr_msgs_py.errors import InvalidBallotError
 from vpr_msgs_py.managed_node import ManagedNode
 from vpr_msgs_py.node_main import NodeStartError, run_node
 from vpr_msgs_py.parameters import help_text
-from vpr_voter.latency import LatencyWindow
+from vpr_voter.node.latency import LatencyWindow
 from vpr_voter.stages.sequence import warm_up as warm_up_sequence
-from vpr_voter.voter_core import (Recorder, VoterCore, calibration_warning, min_confidence_warning, open_voting_warning,
+from vpr_voter.node.core import (Recorder, VoterCore, calibration_warning, min_confidence_warning, open_voting_warning,
                                   read_map, sync_config, voting_settings)
-from vpr_voter.voter_diagnostics import VoterDiagnostics
-from vpr_voter.voter_interface import RENAMED_PARAMETERS, VOTER_PARAMETERS
-from vpr_voter.voter_messages import place_match, pose_with_covariance
+from vpr_voter.node.diagnostics import VoterDiagnostics
+from vpr_voter.node.interface import RENAMED_PARAMETERS, VOTER_PARAMETERS
+from vpr_voter.node.messages import place_match, pose_with_covariance
 from vpr_voter.voting.vote import rules_to_compile, warm_up
 
 TICK_S = 0.01

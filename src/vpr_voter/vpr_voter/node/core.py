@@ -30,10 +30,10 @@ import numpy as np
 from vpr_msgs_py.ballot import BallotData
 from vpr_voter.stages.calibration import Calibration, frame_evidence, load_calibration
 from vpr_voter.stages.raw_confidence import ballot_margin
-from vpr_voter.latency import LatencyWindow
+from vpr_voter.node.latency import LatencyWindow
 from vpr_voter.voting.result import NO_DECISION, VoteResult
 from vpr_voter.stages.sequence import SequenceResult, SequenceSettings, SequenceStage
-from vpr_voter.synchroniser import NS_PER_S, Decision, SyncConfig, Synchroniser
+from vpr_voter.node.synchroniser import NS_PER_S, Decision, SyncConfig, Synchroniser
 from vpr_voter.voting.vote import vote
 from vpr_voter.voting.weights import parse_weights, weights_for
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 from typing import Any
 
 from vpr_msgs_py.stamps import ns_to_stamp
-from vpr_voter.voter_core import Outcome
+from vpr_voter.node.core import Outcome
 
 
 def place_match(outcome: Outcome, latency_s: float) -> Any:
