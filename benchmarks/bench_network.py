@@ -42,7 +42,7 @@ from _graph import (BALLOTS_BAG, EIGHT, IMAGES_BAG, Processes, diagnostic_values
                     node_argv, percentile, played_frames, read_records, send_times, status_of)
 
 # The graph's command lines: today's node parameters and topics, in one place.
-TECHNIQUE_MODULE, VOTER_MODULE, PLAYER_MODULE = "vpr_technique_nodes.technique_node", "vpr_voter.node.voter_node", "vpr_voter.player"
+TECHNIQUE_MODULE, VOTER_MODULE, PLAYER_MODULE = "vpr_technique_nodes.technique_node", "vpr_voter.node.voter_node", "vpr_voter.graph.player"
 TECHNIQUE_PARAMS = {"technique": "precomputed", "matrix_path": BALLOTS_BAG, "cycle": True, "reference_set": "corridor/ref",
                     "top_k": 20, "image_qos": "sensor_data"}  # + label:=NAME per node
 # sensor_data, the node's default, is what techniques on other hosts should use: reliable images over a

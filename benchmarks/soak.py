@@ -36,7 +36,7 @@ from _graph import (BALLOTS_BAG, EIGHT, IMAGES_BAG, Processes, cpu_percent, firs
                     node_argv, played_frames, proc_stats, read_records, send_times, wait_for_voter)
 
 # The graph's command lines: today's node parameters and topics, in one place.
-TECHNIQUE_MODULE, VOTER_MODULE, PLAYER_MODULE = "vpr_technique_nodes.technique_node", "vpr_voter.node.voter_node", "vpr_voter.player"
+TECHNIQUE_MODULE, VOTER_MODULE, PLAYER_MODULE = "vpr_technique_nodes.technique_node", "vpr_voter.node.voter_node", "vpr_voter.graph.player"
 TECHNIQUE_PARAMS = {"technique": "precomputed", "matrix_path": BALLOTS_BAG, "cycle": True, "reference_set": "corridor/ref",
                     "top_k": 20, "image_qos": "reliable"}  # + label:=NAME per node
 MIN_VOTERS = 4

@@ -26,7 +26,7 @@ def test_present_and_absent_topics_together_yield_the_present_ones_only():
 
 
 def test_the_player_finds_no_queries_in_a_ballots_bag():
-    from vpr_voter.player import query_frames
+    from vpr_voter.graph.player import query_frames
 
     assert query_frames(BALLOTS) == []
 

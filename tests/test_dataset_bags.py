@@ -60,7 +60,7 @@ def test_either_layout_gives_the_map_and_the_queries():
 
 
 def test_a_map_bag_is_not_played_as_queries_and_a_ballots_bag_is_not_a_map():
-    from vpr_voter.player import query_frames
+    from vpr_voter.graph.player import query_frames
 
     with pytest.raises(BagError, match="is a map bag .* play or evaluate a query bag"):
         query_frames(CAMPUS_MAP)
@@ -100,7 +100,7 @@ def test_a_map_with_a_gap_in_its_ids_is_refused(tmp_path):
 
 
 def test_the_campus_demo_runs_techniques_and_the_voter_on_the_bundled_posed_map():
-    from vpr_voter.graph import build, load_config
+    from vpr_voter.graph.config import build, load_config
 
     graph = build(load_config(REPO / "src/vpr_voter/launch/campus.yaml"), REPO)
     nodes = [*graph.techniques, graph.voter]

@@ -8,7 +8,7 @@ import sys
 import pytest
 
 from conftest import REPO
-from vpr_voter.interface_docs import BEGIN, END, section
+from vpr_voter.graph.interface_docs import BEGIN, END, section
 
 README = REPO / "README.md"
 INTERFACE = REPO / "docs" / "ros-interface.md"
@@ -16,7 +16,7 @@ LINK = re.compile(r"\]\(([^)\s]+)\)")
 
 
 def test_the_ros_interface_section_is_the_nodes_tables():
-    """Run `python -m vpr_voter.interface_docs docs/ros-interface.md` when a parameter, topic or
+    """Run `python -m vpr_voter.graph.interface_docs docs/ros-interface.md` when a parameter, topic or
     diagnostic changes."""
     text = INTERFACE.read_text()
     start, end = text.find(BEGIN), text.find(END)

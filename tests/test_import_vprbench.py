@@ -186,7 +186,7 @@ def test_names_whose_decimal_and_stamp_orders_differ_are_refused(tmp_path, capsy
 
 
 def test_the_raw_layout_stores_images_and_the_player_reads_both(tmp_path):
-    from vpr_voter.player import query_frames
+    from vpr_voter.graph.player import query_frames
 
     dataset = small_dataset(tmp_path, [f"{i}.jpg" for i in range(3)])
     assert import_main(["dataset", str(dataset), str(tmp_path / "raw"), "--raw"]) == 0

@@ -1,4 +1,4 @@
-"""One description of the live graph (vpr_voter.graph) and its two front ends: vpr-launch's processes
+"""One description of the live graph (vpr_voter.graph.config) and its two front ends: vpr-launch's processes
 and ensemble.launch.py, run here with small stand-ins for `launch` and `launch_ros` (not on PyPI)."""
 from __future__ import annotations
 
@@ -20,8 +20,8 @@ import yaml
 from conftest import REPO
 from vpr_msgs_py.bags import BagWriter, read_messages
 from vpr_msgs_py.stamps import ns_to_stamp
-from vpr_voter import launcher
-from vpr_voter.graph import MODULES, GraphError, build, load_config, with_overrides
+from vpr_voter.graph import launcher
+from vpr_voter.graph.config import MODULES, GraphError, build, load_config, with_overrides
 
 CONFIG = REPO / "src/vpr_voter/launch/corridor.yaml"
 LAUNCH_FILE = REPO / "src/vpr_voter/launch/ensemble.launch.py"
@@ -311,7 +311,7 @@ def test_a_node_that_fails_to_start_ends_the_wait_at_once_with_its_reason(tmp_pa
     config.write_text(f"bag: {BAG}\ntechniques: [{{technique: sad, reference: {empty}}}]\nstart_timeout: 300\n")
     for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
         monkeypatch.setenv(key, ros_env[key])
-    run = subprocess.run([sys.executable, "-m", "vpr_voter.launcher", str(config)], env=ros_env, capture_output=True,
+    run = subprocess.run([sys.executable, "-m", "vpr_voter.graph.launcher", str(config)], env=ros_env, capture_output=True,
                          text=True, timeout=280)
     assert run.returncode == 1, run.stderr
     lines = [line for line in run.stderr.splitlines() if line.startswith("vpr-launch: ") and "stopping" in line]
@@ -435,7 +435,7 @@ def test_two_ensembles_under_two_namespaces_each_decide_their_own_frames(tmp_pat
             config.write_text(yaml.safe_dump({"bag": str(BAG), "rate": 10, "drain": 5.0, "techniques": [technique],
                                               "voter": {"timeout": 1.0, "record": str(tmp_path / f"{robot}.jsonl")}}))
             log = open(tmp_path / f"{robot}.log", "w")
-            command = [sys.executable, "-m", "vpr_voter.launcher", str(config), "--namespace", f"/{robot}"]
+            command = [sys.executable, "-m", "vpr_voter.graph.launcher", str(config), "--namespace", f"/{robot}"]
             processes.append(subprocess.Popen(command, env=ros_env, stdout=log, stderr=subprocess.STDOUT))
         for robot, process in zip(robots, processes):
             try:
@@ -502,7 +502,7 @@ def test_ros2bag_player_graph_decides_the_frames_that_ros2_bag_play_publishes(tm
     answered = lambda: {(b.header.stamp.sec, b.header.stamp.nanosec)  # noqa: E731
                         for b in recorder.get("/robot1/vpr/ballots") if len(b.ids)}
     log = open(tmp_path / "launch.log", "w")
-    launch = subprocess.Popen([sys.executable, "-m", "vpr_voter.launcher", str(config), "--player", "ros2bag",
+    launch = subprocess.Popen([sys.executable, "-m", "vpr_voter.graph.launcher", str(config), "--player", "ros2bag",
                                "--namespace", "/robot1"], env=ros_env, stdout=log, stderr=subprocess.STDOUT)
     publisher = recorder.node.create_publisher(CompressedImage, target, QoSProfile(depth=10))
     try:

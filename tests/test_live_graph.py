@@ -58,7 +58,7 @@ def test_every_frame_gets_one_match_and_live_equals_offline_for_every_paper_rule
         start_techniques(graph)
         wait_until_matched(recorder, {**{status: ("ballot_subscribers", 1 + len(PAPER_RULES)) for status in TECHNIQUE_STATUSES},
                                       **{f"/voter_{rule}: decisions": ("match_subscribers", 1) for rule in PAPER_RULES}})
-        graph.start("player", "vpr_voter.player", str(BAG), "--rate", "10", "--count", str(frames), "--wait-for", "3")
+        graph.start("player", "vpr_voter.graph.player", str(BAG), "--rate", "10", "--count", str(frames), "--wait-for", "3")
         try:
             recorder.wait_for(lambda: all(len(recorder.get(t)) >= frames for t in topics), 120, "a match for every frame")
         except AssertionError as error:
@@ -132,7 +132,7 @@ def test_a_killed_technique_is_named_missing_then_counted_back_in_and_the_rule_s
         start_techniques(graph)
         wait_until_matched(recorder, {**{status: ("ballot_subscribers", 2) for status in TECHNIQUE_STATUSES},
                                       "/voter: decisions": ("match_subscribers", 1)})
-        graph.start("player", "vpr_voter.player", str(BAG), "--rate", "4", "--count", str(frames), "--wait-for", "3")
+        graph.start("player", "vpr_voter.graph.player", str(BAG), "--rate", "4", "--count", str(frames), "--wait-for", "3")
         matches = lambda: recorder.get("/vpr/place_match")  # noqa: E731
         recorder.wait_for(lambda: len(matches()) >= 10, 60, "the first decisions")
         graph.procs["sad"].send_signal(signal.SIGKILL)

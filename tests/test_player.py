@@ -15,7 +15,7 @@ FRAMES = 36  # the bag's queries
 
 
 def play(env: dict, *args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "vpr_voter.player", str(CAMPUS_QUERIES), *args], env=env,
+    return subprocess.Popen([sys.executable, "-m", "vpr_voter.graph.player", str(CAMPUS_QUERIES), *args], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 

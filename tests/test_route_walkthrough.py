@@ -61,7 +61,7 @@ def test_a_robot_bag_becomes_a_map_and_a_later_run_gets_poses_near_its_true_posi
             wait_until_matched(recorder, {"/hog: technique hog": ("ballot_subscribers", 1),
                                           "/sad: technique sad": ("ballot_subscribers", 1),
                                           "/voter: decisions": ("match_subscribers", 1)})
-            graph.start("player", "vpr_voter.player", str(query_bag), "--rate", "4", "--wait-for", "2")
+            graph.start("player", "vpr_voter.graph.player", str(query_bag), "--rate", "4", "--wait-for", "2")
             recorder.wait_for(lambda: len(recorder.get("/vpr/pose")) >= len(truth), 90, "a pose for every query")
         except AssertionError as error:
             logs = "\n".join(f"--- {n} (rc {graph.procs[n].poll()}):\n" + "\n".join(graph.log(n).splitlines()[-10:])
@@ -97,7 +97,7 @@ def _run_graph(graph: Graph, recorder: Recorder, query_bag, frames: int, voter: 
         wait_until_matched(recorder, {"/hog: technique hog": ("ballot_subscribers", 1),
                                       "/sad: technique sad": ("ballot_subscribers", 1),
                                       "/voter: decisions": ("match_subscribers", 1)})
-        graph.start("player", "vpr_voter.player", str(query_bag), "--rate", "4", "--wait-for", "2")
+        graph.start("player", "vpr_voter.graph.player", str(query_bag), "--rate", "4", "--wait-for", "2")
         recorder.wait_for(lambda: len(recorder.get("/vpr/place_match")) >= frames, 90, "a match for every query")
     except AssertionError as error:
         logs = "\n".join(f"--- {n} (rc {graph.procs[n].poll()}):\n" + "\n".join(graph.log(n).splitlines()[-10:])

@@ -3,7 +3,7 @@
 # sad run live against the map bag; the voter reads the map's poses (its `reference` is the map) and
 # publishes geometry_msgs/PoseWithCovarianceStamped in frame `map` on vpr/pose beside each PlaceMatch.
 # Paths are relative to the working directory (the repository root, where `make demo` runs), else to
-# this file's folder. Keys: vpr_voter/graph.py.
+# this file's folder. Keys: vpr_voter/graph/config.py.
 #   vpr-launch src/vpr_voter/launch/campus.yaml
 bag: bags/campus/queries
 map: bags/campus/map

@@ -1,7 +1,7 @@
 # The live graph on the bundled Corridor bag: two image techniques computed live (hog, sad) on the bag's
 # reference map and the paper's eight techniques replayed from their recorded top-20 ballots, labelled
 # with the map's reference set (read from the bag). Paths are relative to the working directory (the
-# repository root, where `make demo` runs), else to this file's folder. Keys: vpr_voter/graph.py.
+# repository root, where `make demo` runs), else to this file's folder. Keys: vpr_voter/graph/config.py.
 #   vpr-launch src/vpr_voter/launch/corridor.yaml [--namespace /robot1] [--player ros2bag]
 #   ros2 launch vpr_voter ensemble.launch.py bag:=BAG ballots:=BALLOTS [namespace:=/robot1] [player:=ros2bag]
 bag: bags/corridor

@@ -1,7 +1,7 @@
 """ros2 launch vpr_voter ensemble.launch.py bag:=BAG [ballots:=BAG] [rule:=condorcet] [rate:=10]
        [namespace:=/robot1] [player:=vpr-play|ros2bag] [config:=FILE.yaml]
 
-The live ensemble with `ros2 launch`: the graph that vpr_voter.graph builds from a config (default:
+The live ensemble with `ros2 launch`: the graph that vpr_voter.graph.config builds from a config (default:
 corridor.yaml beside this file: hog and sad on the bag's reference map, the paper's eight techniques
 replayed from the ballots bag, the voter, and the vpr-play player), with the launch arguments given
 here in place of the config's. `vpr-launch CONFIG.yaml` starts the same graph without ros2.
@@ -17,7 +17,7 @@ from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from vpr_voter.graph import build, load_config, with_overrides
+from vpr_voter.graph.config import build, load_config, with_overrides
 
 CONFIG = Path(__file__).resolve().parent / "corridor.yaml"
 ARGUMENTS = {

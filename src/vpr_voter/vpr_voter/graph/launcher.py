@@ -1,4 +1,4 @@
-"""`vpr-launch CONFIG.yaml`: start the graph a config describes (vpr_voter.graph) as separate processes.
+"""`vpr-launch CONFIG.yaml`: start the graph a config describes (vpr_voter.graph.config) as separate processes.
 
 Every value of the config and of the options is checked against the nodes' parameter tables before
 any process starts (one line, exit code 2). With the default player (vpr-play) it starts the player
@@ -14,7 +14,7 @@ Ctrl-C. Ctrl-C stops everything the same way; a node that fails stops the graph.
     vpr-launch src/vpr_voter/launch/corridor.yaml
     vpr-launch src/vpr_voter/launch/corridor.yaml --namespace /robot1 --record robot1.jsonl
 
-Config keys: see vpr_voter/graph.py (and launch/corridor.yaml).
+Config keys: see vpr_voter/graph/config.py (and launch/corridor.yaml).
 """
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from vpr_voter.graph import PLAYERS, Graph, GraphError, NodeSpec, ballot_readers, build, load_config, with_overrides
+from vpr_voter.graph.config import PLAYERS, Graph, GraphError, NodeSpec, ballot_readers, build, load_config, with_overrides
 
 
 def parameter_text(value: Any) -> str:

@@ -53,7 +53,7 @@ class ReaderWait:
     def __init__(self, node: Any, publisher: Any, wanted: int) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
 
-        from vpr_voter.graph import ballot_readers
+        from vpr_voter.graph.config import ballot_readers
 
         self.node, self.publisher, self.wanted = node, publisher, wanted
         self.ballot_readers: dict[str, int] = {}  # technique node -> readers of its ballots, as it reports

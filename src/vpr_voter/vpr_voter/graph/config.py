@@ -61,7 +61,7 @@ GRAPH_KEYS = ("node", "remappings")  # per-node keys that are not ROS parameters
 MODULES = {
     ("vpr_technique_nodes", "technique"): "vpr_technique_nodes.technique_node",
     ("vpr_voter", "voter"): "vpr_voter.node.voter_node",
-    ("vpr_voter", "play"): "vpr_voter.player",
+    ("vpr_voter", "play"): "vpr_voter.graph.player",
 }
 TECHNIQUE = ("vpr_technique_nodes", "technique")
 VOTER = ("vpr_voter", "voter")

@@ -44,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
         return listen()
     from vpr_msgs.msg import Ballot
 
-    listener = subprocess.Popen([sys.executable, "-m", "vpr_voter.smoke", "listen"])
+    listener = subprocess.Popen([sys.executable, "-m", "vpr_voter.graph.smoke", "listen"])
     rclpy.init()
     node = rclpy.create_node("vpr_smoke_talker")
     publisher = node.create_publisher(Ballot, TOPIC, 10)
