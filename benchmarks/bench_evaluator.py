@@ -44,7 +44,7 @@ from vpr_msgs_py.bags import BagWriter
 from vpr_msgs_py.ballot import BallotData
 from vpr_msgs_py.convert import ballot_to_bag
 from vpr_msgs_py.dataset import BALLOT_TOPIC, query_stamp_ns
-from vpr_voter.dataset_import import write_truth
+from vpr_voter.importers.cli import write_truth
 from vpr_voter.evaluation.cli import main as evaluate
 from vpr_voter.voting.rules import PAPER_RULES
 from vpr_voter.voting.vote import warm_up
@@ -166,7 +166,7 @@ def hog_dimensions() -> int:
 
 
 def bench_in_process(references: int, queries: int, cached: bool) -> None:
-    from vpr_voter.dataset_import import main as import_main
+    from vpr_voter.importers.cli import main as import_main
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)

@@ -54,7 +54,7 @@ from vpr_voter.stages.calibration import batch_evidence, fit_calibration, reliab
 from vpr_voter.evaluation.ballots import load_ballot_bags
 from vpr_voter.evaluation.metrics import correct_matches, oracle_bound
 from vpr_voter.voting.rules import PAPER_RULES
-from vpr_voter.selection import select_ensemble
+from vpr_voter.evaluation.selection import select_ensemble
 from vpr_voter.stages.sequence import SequenceSettings, SequenceStage, observations, sequence_batch
 from vpr_voter.voting.vote import vote_batch, warm_up
 

@@ -12,8 +12,8 @@ import pytest
 from conftest import REPO
 from vpr_msgs_py.bags import read_messages
 from vpr_msgs_py.dataset import BALLOT_TOPIC, GROUND_TRUTH_TOPIC
-from vpr_voter import ballots_cli
-from vpr_voter.ballots_cli import main as ballots_main
+from vpr_voter.evaluation import ballots_cli
+from vpr_voter.evaluation.ballots_cli import main as ballots_main
 from vpr_voter.evaluation import compute
 from vpr_voter.evaluation.cli import main as evaluate_main
 

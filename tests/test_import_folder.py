@@ -22,7 +22,7 @@ from vpr_msgs_py.bags import read_messages
 from vpr_msgs_py.dataset import GROUND_TRUTH_TOPIC, QUERY_COMPRESSED_TOPIC, REFERENCE_TOPIC, query_stamp_ns
 from vpr_msgs_py.dataset_bags import read_map_poses, read_query_poses
 from vpr_msgs_py.stamps import stamp_to_ns
-from vpr_voter.dataset_import import main as import_main
+from vpr_voter.importers.cli import main as import_main
 from vpr_voter.stages.geometry import yaw_of
 
 

@@ -14,7 +14,7 @@ from vpr_msgs_py.dataset import (GROUND_TRUTH_TOPIC, MAP_ORIGIN_TOPIC, QUERY_COM
                                  REFERENCE_TOPIC)
 from vpr_msgs_py.dataset_bags import read_map_poses, read_query_frames, read_query_poses
 from vpr_msgs_py.stamps import stamp_to_ns
-from vpr_voter.dataset_import import main as import_main
+from vpr_voter.importers.cli import main as import_main
 from vpr_voter.stages.geometry import rotation_angle
 
 MAP_IMAGES = range(0, 24)

@@ -14,7 +14,7 @@ from conftest import CORRIDOR, PRECOMPUTED, SHARED, corridor_jpegs, require_shar
 from vpr_msgs_py.bags import read_messages
 from vpr_msgs_py.dataset import (GROUND_TRUTH_TOPIC, QUERY_COMPRESSED_TOPIC, QUERY_TOPIC, REFERENCE_TOPIC,
                                  query_stamp_ns)
-from vpr_voter.dataset_import import main as import_main
+from vpr_voter.importers.cli import main as import_main
 
 NORDLAND = SHARED / "data" / "nordland"
 

@@ -70,7 +70,7 @@ def test_per_rule_and_technique_at_each_k_from_the_evaluators_rows():
 
 @pytest.mark.slow
 def test_the_evaluator_runs_techniques_on_a_query_bag_against_a_map_and_reports_localisation(tmp_path):
-    from vpr_voter.dataset_import import main as import_main
+    from vpr_voter.importers.cli import main as import_main
     from vpr_voter.evaluation.cli import main as evaluate_main
 
     campus_run(range(0, 30)).write(tmp_path / "run1")
@@ -93,7 +93,7 @@ def test_the_evaluator_runs_techniques_on_a_query_bag_against_a_map_and_reports_
 
 
 def test_a_query_bag_without_a_map_is_refused_with_the_remedy(tmp_path, capsys):
-    from vpr_voter.dataset_import import main as import_main
+    from vpr_voter.importers.cli import main as import_main
     from vpr_voter.evaluation.cli import main as evaluate_main
 
     campus_run(range(0, 6)).write(tmp_path / "run1")

@@ -13,7 +13,7 @@ import pytest
 from conftest import SHARED, require_shared
 from vpr_msgs_py.numeric_pickle import RefusedPickle, check_numeric, load_npy, load_pickle
 from vpr_technique_nodes.technique import TechniqueError
-from vpr_voter.dataset_import import main as import_main
+from vpr_voter.importers.cli import main as import_main
 
 VPR_BENCH = SHARED / "data" / "vpr-bench"
 

@@ -58,8 +58,8 @@ def test_a_dataset_bag_mixes_its_computed_techniques_with_ballots_bags(tmp_path,
 @pytest.fixture(scope="module")
 def nordland_ballots(tmp_path_factory):
     """The Nordland slice imported with vpr-import dataset, and its sad ballots from vpr-ballots."""
-    from vpr_voter.ballots_cli import main as ballots_main
-    from vpr_voter.dataset_import import main as import_main
+    from vpr_voter.evaluation.ballots_cli import main as ballots_main
+    from vpr_voter.importers.cli import main as import_main
 
     folder = tmp_path_factory.mktemp("nordland")
     assert import_main(["dataset", str(require_shared(NORDLAND)), str(folder / "dataset"), "--name", "nordland"]) == 0

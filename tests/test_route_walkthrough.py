@@ -19,7 +19,7 @@ from helpers.robot_bag import campus_run
 from vpr_msgs_py.dataset_bags import read_query_poses, read_reference_poses
 from vpr_msgs_py.stamps import stamp_to_ns
 from vpr_voter.stages.calibration import load_calibration
-from vpr_voter.dataset_import import main as import_main
+from vpr_voter.importers.cli import main as import_main
 from vpr_voter.evaluation.cli import main as evaluate_main
 from vpr_voter.stages.pose_estimate import estimate_pose
 

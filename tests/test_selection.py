@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 from vpr_voter.evaluation.metrics import correct_matches, oracle_bound
-from vpr_voter.selection import (FOLDS, SelectionError, cross_validated_weights, fold_blocks, reciprocal_ranks,
+from vpr_voter.evaluation.selection import (FOLDS, SelectionError, cross_validated_weights, fold_blocks, reciprocal_ranks,
                                   VOTER_KEY, select_ensemble, standard_error, technique_weights, truth_keys,
                                   write_voter_parameters)
 from vpr_voter.stages.sequence import SequenceSettings, sequence_batch

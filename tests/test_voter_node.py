@@ -302,7 +302,7 @@ def test_ballot_depth_and_a_calibration_for_other_settings_in_the_live_voter(gra
 
 
 def test_the_chosen_ensembles_file_applies_to_a_voter_in_a_namespace(graph, tmp_path):
-    from vpr_voter.selection import Configuration, Selection, write_voter_parameters
+    from vpr_voter.evaluation.selection import Configuration, Selection, write_voter_parameters
 
     chosen = Selection(Configuration(("hog", "sad"), "borda", 5), 0.9, 0.9, ("hog", 0.8), {}, 1.0, 1, 0.0)
     path = tmp_path / "ensemble.yaml"

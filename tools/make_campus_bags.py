@@ -26,7 +26,7 @@ sys.path.insert(0, str(REPO / "tests"))
 
 from helpers.robot_bag import CAMPUS, campus_run  # noqa: E402
 
-from vpr_voter.dataset_import import main as import_main  # noqa: E402
+from vpr_voter.importers.cli import main as import_main  # noqa: E402
 
 IMAGES = "/camera/image/compressed"
 

@@ -31,7 +31,7 @@ from vpr_voter.evaluation.localisation import PosedRun, fit_position_scale
 from vpr_voter.evaluation.metrics import correct_matches
 from vpr_voter.stages.raw_confidence import published_confidence
 from vpr_voter.voting.rules import PAPER_RULES
-from vpr_voter.selection import SelectionError, select_ensemble, write_voter_parameters
+from vpr_voter.evaluation.selection import SelectionError, select_ensemble, write_voter_parameters
 from vpr_voter.stages.sequence import SEQUENCE_STAGES, SequenceError, SequenceSettings, sequence_batch
 from vpr_voter.voting.vote import vote_batch
 

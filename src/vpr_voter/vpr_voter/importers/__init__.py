@@ -1,4 +1,4 @@
-"""Importers behind `vpr-import`: datasets, robot bags and image folders into the bags of `vpr_msgs_py.dataset`.
+"""Importers behind `vpr-import` (`cli`): datasets, robot bags and image folders into the bags of `vpr_msgs_py.dataset`.
 
 - `vprbench`: a VPR-Bench folder -> dataset bag; VPR-Bench precomputed matrices -> ballots bag,
 - `route`: a robot's rosbag (images + poses) -> map bag, or query bag with ground truth from poses,
