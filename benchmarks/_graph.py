@@ -27,6 +27,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any, Iterable, Sequence
 
+from vpr_msgs_py.diagnostics import BALLOT_READERS, parse_status_name
+
 REPO = Path(__file__).resolve().parent.parent
 IMAGES_BAG = REPO / "bags" / "corridor"
 BALLOTS_BAG = REPO / "bags" / "corridor_ballots"
@@ -183,7 +185,7 @@ def wait_for_ballot_readers(path: Path, techniques: int, voter: subprocess.Popen
     deadline = time.time() + limit_s
     while time.time() < deadline and voter.poll() is None:
         latest = diagnostic_values(read_records(path))
-        if sum(int(v.get("ballot_subscribers", 0)) >= 1 for v in latest.values() if "answered" in v) >= techniques:
+        if sum(int(v.get(BALLOT_READERS, 0)) >= 1 for v in latest.values() if "answered" in v) >= techniques:
             return
         time.sleep(0.2)
     raise RuntimeError(f"the techniques' ballots had no reader within {limit_s:.0f} s (logs in {path.parent})")
@@ -220,9 +222,11 @@ def voter_counters(diagnostics: dict[str, dict[str, str]]) -> dict[str, str]:
     return next((values for values in diagnostics.values() if "decided" in values), {})
 
 
-def status_of(diagnostics: dict[str, dict[str, str]], ending: str) -> dict[str, str]:
-    """The values of the status whose name ends with `ending` (e.g. "ballots of HOG"), {} when none."""
-    return next((values for name, values in diagnostics.items() if name.endswith(ending)), {})
+def status_of(diagnostics: dict[str, dict[str, str]], kind: str, subject: str = "") -> dict[str, str]:
+    """The values of a status of this kind and subject (`vpr_msgs_py.diagnostics`, e.g. BALLOTS_OF "hog"),
+    {} when none."""
+    return next((values for name, values in diagnostics.items()
+                 if (parsed := parse_status_name(name)) and (parsed.kind, parsed.subject) == (kind, subject)), {})
 
 
 def monitor(argv: list[str]) -> int:

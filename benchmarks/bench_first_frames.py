@@ -31,6 +31,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from vpr_msgs_py.diagnostics import TECHNIQUE
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _graph import (REPO, Processes, diagnostic_values, monitor_argv, read_records, status_of,  # noqa: E402
                     voter_counters)
@@ -119,7 +121,7 @@ def main() -> int:
     for number in range(1, args.runs + 1):
         ended, statuses = one_run(number, logs, frames, args.run_timeout, calibration)
         counters = voter_counters(statuses)
-        techniques = {name: status_of(statuses, f": technique {name}") for name in ("hog", "sad")}
+        techniques = {name: status_of(statuses, TECHNIQUE, name) for name in ("hog", "sad")}
         decided = int(counters.get("decided", 0))
         complete += decided == frames
         print(f"run {number:2d}: decided {decided}/{frames}, unseen {counters.get('unseen', '?')}, "

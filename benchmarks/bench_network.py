@@ -38,6 +38,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from vpr_msgs_py.diagnostics import BALLOTS_OF
+
 from _graph import (BALLOTS_BAG, EIGHT, IMAGES_BAG, Processes, diagnostic_values, first_image, frame_index, monitor_argv,
                     node_argv, percentile, played_frames, read_records, send_times, status_of)
 
@@ -49,7 +51,6 @@ TECHNIQUE_PARAMS = {"technique": "precomputed", "matrix_path": BALLOTS_BAG, "cyc
 # link they nearly fill collapse (resends into full queues); --image-qos reliable shows it.
 VOTER_PARAMS = {"rule": "condorcet", "voters": EIGHT, "timeout": 0.5}
 IMAGE_TOPIC, BALLOT_TOPIC, MATCH_TOPIC, DIAGNOSTICS_TOPIC = "/vpr/query/image", "/vpr/ballots", "/vpr/place_match", "/diagnostics"
-VOTER_BALLOTS_STATUS = "ballots of {}"  # the end of the name of the voter's /diagnostics status per technique
 IMAGE_QOS = ("reliable", "sensor_data")  # the values of the technique parameter image_qos
 
 SUBNET = "10.231.0"
@@ -325,7 +326,7 @@ def report(args, folder: Path, graph: Processes, outages: list[tuple[float, floa
     frames = sorted(sent)
     arrived = sum(1 for (f, _) in ballots if f in sent)
     stats = diagnostic_values(voter_host)
-    counted = {key: sum(int(status_of(stats, VOTER_BALLOTS_STATUS.format(t)).get(key, 0)) for t in EIGHT)
+    counted = {key: sum(int(status_of(stats, BALLOTS_OF, t).get(key, 0)) for t in EIGHT)
                for key in ("received", "late")}
     decided = [f for f in frames if f in matches]
     e2e = [1e3 * (matches[f]["t"] - sent[f]) for f in decided]

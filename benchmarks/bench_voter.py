@@ -20,6 +20,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from vpr_msgs_py.diagnostics import BALLOTS_OF
+
 from _graph import (BALLOTS_BAG, EIGHT, IMAGES_BAG, Processes, cpu_percent, diagnostic_values, monitor_argv, node_argv,
                     played_frames, proc_stats, read_records, status_of, voter_counters, wait_for_ballot_readers,
                     wait_for_voter)
@@ -30,7 +32,6 @@ TECHNIQUE_PARAMS = {"technique": "precomputed", "matrix_path": BALLOTS_BAG, "cyc
                     "top_k": 20, "image_qos": "reliable"}  # + label:=NAME per node
 VOTER_PARAMS = {"rule": "condorcet", "voters": EIGHT, "timeout": 0.5}
 MATCH_TOPIC, DIAGNOSTICS_TOPIC = "/vpr/place_match", "/diagnostics"
-VOTER_BALLOTS_STATUS = "ballots of {}"  # the end of the name of the voter's /diagnostics status per technique
 
 
 def main() -> None:
@@ -68,7 +69,7 @@ def main() -> None:
     records = read_records(logs / "monitor.jsonl")
     stats = diagnostic_values(records)
     matches = sum(r["k"] == "match" for r in records)
-    received = sum(int(status_of(stats, VOTER_BALLOTS_STATUS.format(t)).get("received", 0)) for t in EIGHT)
+    received = sum(int(status_of(stats, BALLOTS_OF, t).get("received", 0)) for t in EIGHT)
     first = [s for s in samples if s[0] - samples[0][0] <= 10]
     last = [s for s in samples if samples[-1][0] - s[0] <= 10]
     v = voter_counters(stats)

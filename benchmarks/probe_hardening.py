@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
+from vpr_msgs_py.diagnostics import BALLOTS_OF, DECISIONS, MATCH_READERS, parse_status_name
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _graph import REPO, Processes, node_argv, proc_stats  # noqa: E402
@@ -133,13 +134,14 @@ class Peer:
         result = self.call(GetState, f"{node}/get_state", GetState.Request())
         return "" if result is None else result.current_state.label
 
-    def statuses(self, part: str) -> list:
-        return [s for a in self.get("diag") for s in a.status if part in s.name]
+    def statuses(self, kind: str, subject: str = "") -> list:
+        return [s for a in self.get("diag") for s in a.status
+                if (name := parse_status_name(s.name)) and name.kind == kind and (not subject or name.subject == subject)]
 
     def voter_listening(self) -> bool:
         """The voter reads our ballots and we read its decisions."""
         return self.ballots.get_subscription_count() >= 1 and any(
-            int({v.key: v.value for v in s.values}.get("match_subscribers", 0)) >= 1 for s in self.statuses(": decisions"))
+            int({v.key: v.value for v in s.values}.get(MATCH_READERS, 0)) >= 1 for s in self.statuses(DECISIONS))
 
     def close(self) -> None:
         import rclpy
@@ -312,7 +314,7 @@ class Probes:
             time.sleep(0.02)
         self.peer.wait_for(lambda: decided(self.peer, START, 50) >= 50, 20)
         n = decided(self.peer, START, 50)
-        counted = [values(s) for s in self.peer.statuses("ballots of hog")]
+        counted = [values(s) for s in self.peer.statuses(BALLOTS_OF, "hog")]
         flagged = bool(counted) and any(int(v.get(k, 0)) > 0 for v in counted for k in v if "impostor" in k or "source" in k)
         return n >= 49 and flagged, f"{n} of 50 legitimate frames decided; second source counted: {flagged}"
 

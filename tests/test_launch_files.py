@@ -18,6 +18,7 @@ import pytest
 import yaml
 
 from conftest import REPO
+from vpr_msgs_py.diagnostics import BALLOT_READERS, DECISIONS, MATCH_READERS, TECHNIQUE, status_name
 from vpr_msgs_py.bags import BagWriter, read_messages
 from vpr_msgs_py.stamps import ns_to_stamp
 from vpr_voter.graph import launcher
@@ -253,8 +254,8 @@ def test_readiness_follows_the_lifecycle_state_and_the_ballot_readers(in_domain)
     readers = {"n": "0"}
 
     def report() -> None:  # as a technique node does
-        status = DiagnosticStatus(name=f"{technique.full_name}: technique sad",
-                                  values=[KeyValue(key="ballot_subscribers", value=readers["n"])])
+        status = DiagnosticStatus(name=status_name(technique.full_name, TECHNIQUE, "sad"),
+                                  values=[KeyValue(key=BALLOT_READERS, value=readers["n"])])
         publisher.publish(DiagnosticArray(status=[status]))
 
     fake.create_timer(0.2, report)
@@ -509,8 +510,8 @@ def test_ros2bag_player_graph_decides_the_frames_that_ros2_bag_play_publishes(tm
         def ready():  # matched by each writer, not only seen: the images reach the technique, its ballots the
             # voter and the recorder (two readers), the voter's matches the recorder
             return (publisher.get_subscription_count() >= 1
-                    and reported(recorder, "/robot1/sad: technique sad", "ballot_subscribers") >= 2
-                    and reported(recorder, "/robot1/voter: decisions", "match_subscribers") >= 1)
+                    and reported(recorder, status_name("/robot1/sad", TECHNIQUE, "sad"), BALLOT_READERS) >= 2
+                    and reported(recorder, status_name("/robot1/voter", DECISIONS), MATCH_READERS) >= 1)
 
         recorder.wait_for(lambda: ready() or launch.poll() is not None, 90, "the technique and the voter")
         assert launch.poll() is None, (tmp_path / "launch.log").read_text()[-3000:]

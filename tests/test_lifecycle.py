@@ -220,7 +220,7 @@ def test_run_time_integer_lists_for_lists_of_numbers_become_floats():
 
     from rclpy.parameter import Parameter
 
-    from vpr_msgs_py.managed_node import ManagedNode
+    from vpr_msgs_py.ros.managed_node import ManagedNode
     from vpr_msgs_py.parameters import Floats, Ints, Param
 
     table = {"mean": Param("mean", Floats(), "means"), "input_size": Param("input_size", Ints(), "sizes")}

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from helpers.graph import BAG, BALLOTS_BAG, Graph, Recorder, reported, wait_until_matched
+from vpr_msgs_py.diagnostics import BALLOT_READERS, DECISIONS, MATCH_READERS, TECHNIQUE, status_name
 from vpr_msgs_py.dataset import query_stamp_ns
 from vpr_msgs_py.stamps import stamp_to_ns
 from vpr_voter.voting.rules import PAPER_RULES
@@ -18,7 +19,7 @@ from vpr_voter.voting.vote import vote_batch
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.extended]
 TECHNIQUES = ["HybridNet", "hog", "sad"]  # sorted, as the voter orders ballots
-TECHNIQUE_STATUSES = ("/hybridnet: technique HybridNet", "/hog: technique hog", "/sad: technique sad")
+TECHNIQUE_STATUSES = tuple(status_name(f"/{node}", TECHNIQUE, label) for node, label in (("hybridnet", "HybridNet"), ("hog", "hog"), ("sad", "sad")))
 
 
 @pytest.fixture
@@ -56,8 +57,8 @@ def test_every_frame_gets_one_match_and_live_equals_offline_for_every_paper_rule
             graph.voter(f"voter_{rule}", rule=rule, voters=TECHNIQUES, timeout=5.0, ranking_size=0, match_topic=f"/vpr/match/{rule}",
                         record=str(graph.logs / f"{rule}.jsonl"))
         start_techniques(graph)
-        wait_until_matched(recorder, {**{status: ("ballot_subscribers", 1 + len(PAPER_RULES)) for status in TECHNIQUE_STATUSES},
-                                      **{f"/voter_{rule}: decisions": ("match_subscribers", 1) for rule in PAPER_RULES}})
+        wait_until_matched(recorder, {**{status: (BALLOT_READERS, 1 + len(PAPER_RULES)) for status in TECHNIQUE_STATUSES},
+                                      **{status_name(f"/voter_{rule}", DECISIONS): (MATCH_READERS, 1) for rule in PAPER_RULES}})
         graph.start("player", "vpr_voter.graph.player", str(BAG), "--rate", "10", "--count", str(frames), "--wait-for", "3")
         try:
             recorder.wait_for(lambda: all(len(recorder.get(t)) >= frames for t in topics), 120, "a match for every frame")
@@ -130,8 +131,8 @@ def test_a_killed_technique_is_named_missing_then_counted_back_in_and_the_rule_s
     try:
         graph.voter("voter", rule="condorcet", voters=TECHNIQUES, timeout=1.0)
         start_techniques(graph)
-        wait_until_matched(recorder, {**{status: ("ballot_subscribers", 2) for status in TECHNIQUE_STATUSES},
-                                      "/voter: decisions": ("match_subscribers", 1)})
+        wait_until_matched(recorder, {**{status: (BALLOT_READERS, 2) for status in TECHNIQUE_STATUSES},
+                                      status_name("/voter", DECISIONS): (MATCH_READERS, 1)})
         graph.start("player", "vpr_voter.graph.player", str(BAG), "--rate", "4", "--count", str(frames), "--wait-for", "3")
         matches = lambda: recorder.get("/vpr/place_match")  # noqa: E731
         recorder.wait_for(lambda: len(matches()) >= 10, 60, "the first decisions")
@@ -150,7 +151,7 @@ def test_a_killed_technique_is_named_missing_then_counted_back_in_and_the_rule_s
             recorder.wait_for(lambda: len(matches()) >= frames, 120, "a match for every frame")
         except AssertionError as error:
             raise AssertionError(f"{error}\n{what_is_missing(graph, recorder, frames)}") from None
-        recorder.wait_for(lambda: reported(recorder, "/voter: decisions", "decided") >= frames, 30,
+        recorder.wait_for(lambda: reported(recorder, status_name("/voter", DECISIONS), "decided") >= frames, 30,
                           "the voter's count of its decisions")  # all it published: no later duplicate can come
         decided = by_stamp(matches())
         assert sorted(decided) == [query_stamp_ns(i) for i in range(frames)]

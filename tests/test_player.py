@@ -8,6 +8,8 @@ import time
 
 import pytest
 
+from vpr_msgs_py.diagnostics import BALLOT_READERS, TECHNIQUE, status_name
+
 from conftest import REPO
 
 CAMPUS_QUERIES = REPO / "bags/campus/queries"
@@ -111,8 +113,8 @@ def test_a_technique_reader_is_ready_once_its_ballots_have_a_reader(in_domain):
     diagnostics = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
 
     def report() -> None:  # as a technique node reports its ballot writer's matched readers
-        status = DiagnosticStatus(name="/fake_technique: technique hog",
-                                  values=[KeyValue(key="ballot_subscribers", value=readers["n"])])
+        status = DiagnosticStatus(name=status_name("/fake_technique", TECHNIQUE, "hog"),
+                                  values=[KeyValue(key=BALLOT_READERS, value=readers["n"])])
         diagnostics.publish(DiagnosticArray(status=[status]))
         reports.append(readers["n"])
 

@@ -16,6 +16,7 @@ import pytest
 
 from helpers.graph import Graph, Recorder, wait_until_matched
 from helpers.robot_bag import campus_run
+from vpr_msgs_py.diagnostics import BALLOT_READERS, DECISIONS, MATCH_READERS, TECHNIQUE, status_name
 from vpr_msgs_py.dataset_bags import read_query_poses, read_reference_poses
 from vpr_msgs_py.stamps import stamp_to_ns
 from vpr_voter.stages.calibration import load_calibration
@@ -58,9 +59,9 @@ def test_a_robot_bag_becomes_a_map_and_a_later_run_gets_poses_near_its_true_posi
         for name in ("hog", "sad"):
             graph.technique(name, technique=name, reference=str(map_bag), top_k=10, image_qos="reliable")
         try:
-            wait_until_matched(recorder, {"/hog: technique hog": ("ballot_subscribers", 1),
-                                          "/sad: technique sad": ("ballot_subscribers", 1),
-                                          "/voter: decisions": ("match_subscribers", 1)})
+            wait_until_matched(recorder, {status_name("/hog", TECHNIQUE, "hog"): (BALLOT_READERS, 1),
+                                          status_name("/sad", TECHNIQUE, "sad"): (BALLOT_READERS, 1),
+                                          status_name("/voter", DECISIONS): (MATCH_READERS, 1)})
             graph.start("player", "vpr_voter.graph.player", str(query_bag), "--rate", "4", "--wait-for", "2")
             recorder.wait_for(lambda: len(recorder.get("/vpr/pose")) >= len(truth), 90, "a pose for every query")
         except AssertionError as error:
@@ -94,9 +95,9 @@ def _run_graph(graph: Graph, recorder: Recorder, query_bag, frames: int, voter: 
     for name in ("hog", "sad"):
         graph.technique(name, technique=name, **technique)
     try:
-        wait_until_matched(recorder, {"/hog: technique hog": ("ballot_subscribers", 1),
-                                      "/sad: technique sad": ("ballot_subscribers", 1),
-                                      "/voter: decisions": ("match_subscribers", 1)})
+        wait_until_matched(recorder, {status_name("/hog", TECHNIQUE, "hog"): (BALLOT_READERS, 1),
+                                      status_name("/sad", TECHNIQUE, "sad"): (BALLOT_READERS, 1),
+                                      status_name("/voter", DECISIONS): (MATCH_READERS, 1)})
         graph.start("player", "vpr_voter.graph.player", str(query_bag), "--rate", "4", "--wait-for", "2")
         recorder.wait_for(lambda: len(recorder.get("/vpr/place_match")) >= frames, 90, "a match for every query")
     except AssertionError as error:

@@ -7,6 +7,8 @@ import cv2
 import numpy as np
 import pytest
 
+from vpr_msgs_py.diagnostics import BALLOT_READERS, TECHNIQUE, parse_status_name
+
 from helpers.graph import BAG, Graph, Recorder
 
 pytestmark = pytest.mark.ros
@@ -24,8 +26,8 @@ def wait_for_technique(recorder: Recorder, publisher, what: str) -> None:
     matched the recorder (`ballot_subscribers` on its /diagnostics)."""
     def ballot_readers() -> int:
         last = [dict((v.key, v.value) for v in s.values) for a in recorder.get("/diagnostics") for s in a.status
-                if ": technique " in s.name]
-        return int(last[-1].get("ballot_subscribers", 0)) if last else 0
+                if (name := parse_status_name(s.name)) and name.kind == TECHNIQUE]
+        return int(last[-1].get(BALLOT_READERS, 0)) if last else 0
 
     recorder.wait_for(lambda: publisher.get_subscription_count() > 0 and ballot_readers() >= 1, 60, what)
 
@@ -231,7 +233,7 @@ def settled(recorder: Recorder, frames: int, limit_s: float) -> None:
 def diagnostic_values(recorder: Recorder) -> dict[str, str]:
     """The key/values of the technique's latest /diagnostics status."""
     found = [dict((v.key, v.value) for v in s.values) for a in recorder.get("/diagnostics") for s in a.status
-             if ": technique " in s.name]
+             if (name := parse_status_name(s.name)) and name.kind == TECHNIQUE]
     return found[-1] if found else {}
 
 
@@ -261,7 +263,7 @@ def test_a_black_or_blank_frame_is_an_abstention_counted_featureless(graph):
         recorder.wait_for(lambda: diagnostic_values(recorder).get("featureless") == "2", 10,
                           "featureless 2 on /diagnostics")
         assert diagnostic_values(recorder)["answered"] == "1"
-        statuses = [s for a in recorder.get("/diagnostics") for s in a.status if ": technique " in s.name]
+        statuses = [s for a in recorder.get("/diagnostics") for s in a.status if (name := parse_status_name(s.name)) and name.kind == TECHNIQUE]
         assert any("2 frames featureless" in s.message for s in statuses)  # WARN in the report that counted them
     finally:
         recorder.close()

@@ -6,6 +6,7 @@ import pytest
 import numpy as np
 
 from vpr_msgs_py import BallotData
+from vpr_msgs_py.diagnostics import MATCH_READERS
 from vpr_voter.node.latency import LatencyWindow
 from vpr_voter.node.synchroniser import SyncConfig
 from vpr_voter.node.core import VoterCore, VotingSettings, record_line, sync_config, voting_settings
@@ -78,7 +79,7 @@ def test_diagnostics_warn_on_every_problem_since_the_last_report_and_never_repor
     core.sync.reject("hog")  # malformed
     statuses = {s.hardware_id: s for s in diagnostics.statuses(core, "plurality", empty, empty, match_publishers=2,
                                                               match_subscribers=3)}
-    assert dict(statuses["voter"].values)["match_subscribers"] == "3"  # readers matched to the match writer
+    assert dict(statuses["voter"].values)[MATCH_READERS] == "3"  # readers matched to the match writer
     assert statuses["sad"].level == "WARN" and "1 late (ballots after their frame was decided)" in statuses["sad"].message
     assert statuses["hog"].level == "WARN" and "malformed" in statuses["hog"].message
     assert statuses["voter"].level == "WARN" and "2 publishers on the match topic" in statuses["voter"].message

@@ -7,6 +7,8 @@ import time
 import numpy as np
 import pytest
 
+from vpr_msgs_py.diagnostics import BALLOTS_OF, DECISIONS, MATCH_READERS, parse_status_name
+
 from helpers.graph import Graph, Recorder
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -39,8 +41,8 @@ class Feeder:
         readers) and their decisions reach the recorder (each voter's `match_subscribers`)."""
         def listening() -> int:
             last = {s.name: dict((v.key, v.value) for v in s.values) for a in self.recorder.get("/diagnostics")
-                    for s in a.status if s.name.endswith(": decisions")}
-            return sum(int(v.get("match_subscribers", 0)) >= 1 for v in last.values())
+                    for s in a.status if (name := parse_status_name(s.name)) and name.kind == DECISIONS}
+            return sum(int(v.get(MATCH_READERS, 0)) >= 1 for v in last.values())
 
         self.recorder.wait_for(lambda: self.publisher.get_subscription_count() >= count and listening() >= count, 180,
                                "the voter")
@@ -63,8 +65,10 @@ class Feeder:
     def matches(self) -> list:
         return self.recorder.get("/vpr/place_match")
 
-    def statuses(self, name_part: str) -> list:
-        return [s for a in self.recorder.get("/diagnostics") for s in a.status if name_part in s.name]
+    def statuses(self, kind: str, subject: str = "") -> list:
+        """The /diagnostics statuses of this kind (and subject), oldest first."""
+        return [s for a in self.recorder.get("/diagnostics") for s in a.status
+                if (name := parse_status_name(s.name)) and name.kind == kind and (not subject or name.subject == subject)]
 
     def close(self) -> None:
         self.recorder.close()
@@ -74,9 +78,9 @@ def values(status) -> dict[str, str]:
     return {v.key: v.value for v in status.values}
 
 
-def latest(feeder, name_part: str) -> dict[str, str]:
-    """The key values of the newest status whose name holds `name_part` ({} before the first)."""
-    found = feeder.statuses(name_part)
+def latest(feeder, kind: str, subject: str = "") -> dict[str, str]:
+    """The key values of the newest status of this kind (and subject) ({} before the first)."""
+    found = feeder.statuses(kind, subject)
     return values(found[-1]) if found else {}
 
 
@@ -103,20 +107,20 @@ def test_future_stamps_a_second_play_and_a_clock_reset_do_not_stop_decisions(gra
     feeder.recorder.wait_for(lambda: len(feeder.matches()) >= 98, 30, "the 98 good frames decided")
     good = [s for s in stamps_of(feeder.matches()) if (s - START) % (S // 10) == 0]
     assert len(good) == 98
-    jumps = [values(s) for s in feeder.statuses("ballots of sad")]
+    jumps = [values(s) for s in feeder.statuses(BALLOTS_OF, "sad")]
     assert jumps and jumps[-1]["stamp_jump"] == "1"
     from diagnostic_msgs.msg import DiagnosticStatus
 
     feeder.recorder.wait_for(lambda: any(s.level == DiagnosticStatus.WARN and "stamp_jump" in s.message
-                                         for s in feeder.statuses("ballots of sad")), 5, "a WARN naming the stamp jump")
+                                         for s in feeder.statuses(BALLOTS_OF, "sad")), 5, "a WARN naming the stamp jump")
     before = len(feeder.matches())
     feeder.frames(START, 50)  # the same bag again: stamps jump back by 9.8 s
     feeder.recorder.wait_for(lambda: len(feeder.matches()) >= before + 50 - 20, 30, "the second play decided")
     assert "jumped back" in graph.log("voter")
     feeder.frames(START + 5 * S, 10)  # then 10 frames no technique answers (a stalled camera link) ...
     feeder.frames(START + 7 * S, 10)  # ... and the stream goes on
-    feeder.recorder.wait_for(lambda: latest(feeder, ": decisions").get("unseen") == "10", 20, "10 frames counted unseen")
-    assert latest(feeder, ": decisions")["resets"] == "1"  # counted and shown
+    feeder.recorder.wait_for(lambda: latest(feeder, DECISIONS).get("unseen") == "10", 20, "10 frames counted unseen")
+    assert latest(feeder, DECISIONS)["resets"] == "1"  # counted and shown
 
 
 def test_only_expected_voters_of_the_reference_set_count_and_bad_ballots_are_rejected(graph, feeder):
@@ -156,14 +160,15 @@ def test_only_expected_voters_of_the_reference_set_count_and_bad_ballots_are_rej
     assert third.reference_id == 5 and sorted(third.voters) == sorted(TECHNIQUES) and not third.abstained
     assert time.monotonic() - started < 10
     assert 0 < third.decision_latency < time.monotonic() - started
-    feeder.recorder.wait_for(lambda: latest(feeder, "ballots of cohog").get("abstained") == "2"
-                             and latest(feeder, "ballots of hog").get("oversized") == "1", 20, "the third frame's counts")
-    counts = {name: latest(feeder, f"ballots of {name}") for name in ("made", "hog", "cohog")}
+    feeder.recorder.wait_for(lambda: latest(feeder, BALLOTS_OF, "cohog").get("abstained") == "2"
+                             and latest(feeder, BALLOTS_OF, "hog").get("oversized") == "1", 20, "the third frame's counts")
+    counts = {name: latest(feeder, BALLOTS_OF, name) for name in ("made", "hog", "cohog")}
     assert counts["made"]["unexpected"] == "1"
     assert counts["hog"]["wrong_reference_set"] == "1" and counts["hog"]["oversized"] == "1"
     assert counts["cohog"]["malformed"] == "1" and counts["cohog"]["abstained"] == "2"
     assert counts["cohog"]["duplicate"] == "0"
-    assert all(s.name.startswith("/voter: ") for s in feeder.statuses("/voter"))
+    voter_statuses = feeder.statuses(BALLOTS_OF) + feeder.statuses(DECISIONS)
+    assert voter_statuses and all(parse_status_name(s.name).node == "/voter" for s in voter_statuses)
 
 
 def test_parameters_apply_from_the_next_frame_or_are_refused_with_the_reason(graph, feeder):
@@ -197,7 +202,7 @@ def test_parameters_apply_from_the_next_frame_or_are_refused_with_the_reason(gra
     feeder.recorder.wait_for(lambda: feeder.matches(), 10, "a decision with the new voters and timeout")
     assert sorted(feeder.matches()[0].voters) == ["hog", "sad"] and list(feeder.matches()[0].missing) == []
     feeder.frames(START + S, 1, techniques=["hog"])  # one ballot, min_voters 2: dropped after 0.2 s
-    feeder.recorder.wait_for(lambda: latest(feeder, ": decisions").get("dropped") == "1", 20, "the frame dropped")
+    feeder.recorder.wait_for(lambda: latest(feeder, DECISIONS).get("dropped") == "1", 20, "the frame dropped")
     assert len(feeder.matches()) == 1  # dropped, never decided
 
 
@@ -228,7 +233,7 @@ def test_kemeny_frames_it_refuses_are_decided_by_the_fallback_rule(graph, feeder
     refused = [m for m in feeder.matches() if m.refused_rule == "kemeny"]
     assert refused and all(m.rule == "schulze" and m.reference_id >= 0 for m in refused)
     assert graph.procs["voter"].poll() is None
-    feeder.recorder.wait_for(lambda: latest(feeder, ": decisions").get("fallback") == str(len(refused)), 20,
+    feeder.recorder.wait_for(lambda: latest(feeder, DECISIONS).get("fallback") == str(len(refused)), 20,
                              "the fallback count")
     warnings = [line for line in graph.log("voter").splitlines() if "refused a frame" in line]
     assert len(warnings) == 1 and "repeats at most every 60 s" in warnings[0]  # logged once per minute
@@ -338,7 +343,7 @@ def test_a_full_disk_stops_the_recording_not_the_voter_and_an_abstained_frame_ge
     for i in range(5):
         for technique in ("hog", "sad"):
             feeder.ballot(START + i * S // 10, technique, ids=() if i == 2 else (1, 2, 3))
-    feeder.recorder.wait_for(lambda: any(values(s).get("unrecorded") == "4" for s in feeder.statuses(": decisions")),
+    feeder.recorder.wait_for(lambda: any(values(s).get("unrecorded") == "4" for s in feeder.statuses(DECISIONS)),
                              30, "four unrecorded decisions on /diagnostics")
     assert graph.procs["voter"].poll() is None
     assert sorted(stamps_of(feeder.matches())) == [START + i * S // 10 for i in (0, 1, 3, 4)]  # none for `abstained`

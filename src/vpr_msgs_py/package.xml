@@ -3,7 +3,7 @@
 <package format="3">
   <name>vpr_msgs</name>
   <version>0.1.0</version>
-  <description>Interfaces of the VPR ensemble (Ballot, PlaceMatch, GroundTruth, ReferenceImage) and the ROS-free vpr_msgs_py helpers.</description>
+  <description>Interfaces of the VPR ensemble (Ballot, PlaceMatch, GroundTruth, ReferenceImage) and vpr_msgs_py: ROS-free helpers (ballots, bags, images, parameter tables, status names), and in vpr_msgs_py.ros the rclpy glue the vpr nodes share.</description>
   <maintainer email="vpr-ensemble@example.org">vpr-ensemble developers</maintainer>
   <license>MIT</license>
 

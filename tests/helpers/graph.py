@@ -119,7 +119,7 @@ def reported(recorder: Recorder, status: str, key: str) -> int:
 
 def wait_until_matched(recorder: Recorder, readers: dict[str, tuple[str, int]], timeout: float = 60.0) -> None:
     """Wait until each writer has matched its readers, as its node reports them on /diagnostics:
-    `readers` maps a status name to (key, count), e.g. {"/hog: technique hog": ("ballot_subscribers", 2)}.
+    `readers` maps a status name to (key, count), e.g. {status_name("/hog", TECHNIQUE, "hog"): (BALLOT_READERS, 2)}.
     Seen in the graph is not matched: DDS matches each writer with each reader on its own, and a writer
     sends nothing to a reader it has not matched yet."""
     recorder.wait_for(lambda: all(reported(recorder, status, key) >= n for status, (key, n) in readers.items()),

@@ -6,8 +6,9 @@
 - `dataset`, `dataset_bags`: the dataset bags' conventions and their readers (maps, poses, queries),
 - `images`: sensor_msgs images to and from numpy arrays, any depth decoded to 8 bits,
 - `stamps`: header stamps as integer nanoseconds,
-- for the nodes: `parameters` (one table per node), `topics`, `diagnostics`, `managed_node` (the
-  lifecycle base class) and `node_main` (their `main()`); these import rclpy when used.
+- for the nodes: `parameters` (one table per node), `topics`, `diagnostics` (statuses and their names);
+- `ros`: the rclpy glue the nodes share (lifecycle base class, `main()`, declaring a table, publishing
+  diagnostics), the only subpackage that imports rclpy.
 """
 from vpr_msgs_py.ballot import BallotData, validate_ballot
 from vpr_msgs_py.errors import InvalidBallotError, VotingInputError

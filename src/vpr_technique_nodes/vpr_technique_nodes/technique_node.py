@@ -28,11 +28,12 @@ from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import CompressedImage, Image
 from vpr_msgs.msg import Ballot
 
-from vpr_msgs_py.diagnostics import Status, diagnostic_array
+from vpr_msgs_py.diagnostics import BALLOT_READERS, TECHNIQUE, Status, status_name
 from vpr_msgs_py.images import ImageError, decode_compressed, decode_image
-from vpr_msgs_py.managed_node import ManagedNode
-from vpr_msgs_py.node_main import NodeStartError, run_node
 from vpr_msgs_py.parameters import ParameterError
+from vpr_msgs_py.ros.diagnostics import diagnostic_array
+from vpr_msgs_py.ros.managed_node import ManagedNode
+from vpr_msgs_py.ros.node_main import NodeStartError, run_node
 from vpr_msgs_py.stamps import stamp_to_ns
 from vpr_technique_nodes import registry
 from vpr_technique_nodes.frame_queue import FrameQueue
@@ -212,9 +213,9 @@ class TechniqueNode(ManagedNode):
                    ("compute_max_ms", f"{recent[-1] * 1e3:.3f}" if recent else "n/a"),
                    ("reference_set", self.reference_set),
                    # readers matched to the ballot writer: 0 while no voter listens (a ballot then reaches nobody)
-                   ("ballot_subscribers", str(self.publisher.get_subscription_count() if self.publisher else 0))]
+                   (BALLOT_READERS, str(self.publisher.get_subscription_count() if self.publisher else 0))]
         node = self.get_fully_qualified_name()  # the node, not the technique: the voter reports per technique
-        status = Status(f"{node}: technique {self.label}", "WARN" if problems else "OK",
+        status = Status(status_name(node, TECHNIQUE, self.label), "WARN" if problems else "OK",
                         "; ".join(problems) if problems else "ok", node, tuple(values))
         self.diagnostics_publisher.publish(diagnostic_array([status], self.get_clock().now().to_msg()))
 

@@ -239,15 +239,6 @@ def build(config: Mapping[str, Any], base: str | Path = ".") -> Graph:
                  stop_timeout=_number("stop_timeout", config.get("stop_timeout", Graph.stop_timeout)))
 
 
-def ballot_readers(name: str, values: Mapping[str, str]) -> tuple[str, int] | None:
-    """(node, readers its ballot writer has matched) of a technique node's /diagnostics status (named
-    "NODE: technique LABEL", value `ballot_subscribers`; see vpr_technique_nodes.technique_node), None
-    for any other status."""
-    node, _, technique = name.partition(": technique ")
-    readers = str(values.get("ballot_subscribers", ""))
-    return (node, int(readers)) if technique and readers.isdigit() else None
-
-
 def technique_table(what: str, technique: Any) -> tuple[Param, ...]:
     """The parameters a technique node running `technique` declares (vpr_technique_nodes.technique_interface)."""
     from vpr_technique_nodes.registry import TECHNIQUES

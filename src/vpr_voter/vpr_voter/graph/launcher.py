@@ -28,7 +28,8 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from vpr_voter.graph.config import PLAYERS, Graph, GraphError, NodeSpec, ballot_readers, build, load_config, with_overrides
+from vpr_msgs_py.diagnostics import ballot_readers
+from vpr_voter.graph.config import PLAYERS, Graph, GraphError, NodeSpec, build, load_config, with_overrides
 
 
 def parameter_text(value: Any) -> str:

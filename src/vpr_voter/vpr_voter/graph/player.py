@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from vpr_msgs_py.dataset import QUERY_COMPRESSED_TOPIC, QUERY_TOPIC
+from vpr_msgs_py.diagnostics import ballot_readers
 
 # Frames the reliable writer keeps for a subscriber that has not acknowledged them. When a subscriber
 # dies (kill -9), DDS takes seconds to notice; with a shallow history the writer blocks on the dead
@@ -52,8 +53,6 @@ class ReaderWait:
 
     def __init__(self, node: Any, publisher: Any, wanted: int) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
-
-        from vpr_voter.graph.config import ballot_readers
 
         self.node, self.publisher, self.wanted = node, publisher, wanted
         self.ballot_readers: dict[str, int] = {}  # technique node -> readers of its ballots, as it reports

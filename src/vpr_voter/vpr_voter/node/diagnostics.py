@@ -15,7 +15,7 @@ from __future__ import annotations
 from collections import Counter
 from typing import Sequence
 
-from vpr_msgs_py.diagnostics import Status
+from vpr_msgs_py.diagnostics import BALLOTS_OF, DECISIONS, MATCH_READERS, Status, status_name
 from vpr_voter.node.latency import LatencyWindow
 from vpr_voter.node.synchroniser import FRAME_COUNTS, TECHNIQUE_COUNTS
 from vpr_voter.node.core import VoterCore
@@ -69,7 +69,7 @@ class VoterDiagnostics:
         for technique in techniques:
             counts = sync.counts.get(technique, Counter())
             recent = self._problems(technique, counts, TECHNIQUE_PROBLEMS)
-            out.append(Status(f"{self.node_name}: ballots of {technique}", "WARN" if recent else "OK",
+            out.append(Status(status_name(self.node_name, BALLOTS_OF, technique), "WARN" if recent else "OK",
                               "; ".join(recent) if recent else "ok", technique,
                               tuple((k, str(counts[k])) for k in TECHNIQUE_COUNTS)))
         frames = Counter(sync.frames) + Counter({k: v for k, v in core.counts.items() if k in FRAME_PROBLEMS})
@@ -79,10 +79,10 @@ class VoterDiagnostics:
         values = [(k, str(frames[k])) for k in FRAME_COUNTS + CORE_FRAME_COUNTS]
         values += [("pending", str(len(sync.pending))), ("rule", rule), ("reference_set", sync.reference_set),
                    ("reference_count", str(sync.reference_count)), ("pose_suppressed", str(core.counts["pose_suppressed"])),
-               ("match_subscribers", str(match_subscribers))]
+               (MATCH_READERS, str(match_subscribers))]
         values += [("techniques_tracked", ", ".join(sorted(sync.tracked)))]
         values += latency_values("latency_", complete) + latency_values("timed_out_latency_", timed_out)
         values += latency_values("sequence_stage_", core.sequence_seconds)
-        out.append(Status(f"{self.node_name}: decisions", "WARN" if recent else "OK",
+        out.append(Status(status_name(self.node_name, DECISIONS), "WARN" if recent else "OK",
                           "; ".join(recent) if recent else f"rule {rule}", "voter", tuple(values)))
         return out

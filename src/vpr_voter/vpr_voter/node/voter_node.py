@@ -26,11 +26,12 @@ from std_srvs.srv import Trigger
 from vpr_msgs.msg import Ballot, PlaceMatch
 
 from vpr_msgs_py.convert import ballot_from_msg
-from vpr_msgs_py.diagnostics import Status, diagnostic_array
+from vpr_msgs_py.diagnostics import Status
 from vpr_msgs_py.errors import InvalidBallotError
-from vpr_msgs_py.managed_node import ManagedNode
-from vpr_msgs_py.node_main import NodeStartError, run_node
 from vpr_msgs_py.parameters import help_text
+from vpr_msgs_py.ros.diagnostics import diagnostic_array
+from vpr_msgs_py.ros.managed_node import ManagedNode
+from vpr_msgs_py.ros.node_main import NodeStartError, run_node
 from vpr_voter.node.latency import LatencyWindow
 from vpr_voter.stages.sequence import warm_up as warm_up_sequence
 from vpr_voter.node.core import (Recorder, VoterCore, calibration_warning, min_confidence_warning, open_voting_warning,

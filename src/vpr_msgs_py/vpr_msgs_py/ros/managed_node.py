@@ -1,6 +1,6 @@
 """`ManagedNode`: what every vpr node shares, as a managed (lifecycle) rclpy node.
 
-- Parameters from one table (`vpr_msgs_py.parameters`): declared with descriptors at construction,
+- Parameters from one table (`vpr_msgs_py.parameters`, declared by `vpr_msgs_py.ros.parameters`): declared with descriptors at construction,
   unknown -p names refused; a change is validated in the on-set callback (refused with the reason:
   read only, read at configure while configured, or a bad value) and applied in the post-set callback,
   from the next frame on (`parameters_applied`).
@@ -25,7 +25,8 @@ from rclpy.parameter import Parameter
 
 from rcl_interfaces.msg import SetParametersResult
 
-from vpr_msgs_py.parameters import Param, ParameterError, by_name, check, declare_table, refusal
+from vpr_msgs_py.parameters import Param, ParameterError, by_name, check, refusal
+from vpr_msgs_py.ros.parameters import declare_table
 
 WARN_EVERY_S = 10.0
 

@@ -1,14 +1,18 @@
 """The `main()` every vpr node shares: --help from the node's parameter table, rclpy init, the node's
 start (a bad parameter or input ends it with one FATAL line and exit code 2), autostart of a managed
 node (configure, then activate), spin until Ctrl-C or shutdown, clean exit.
-
-rclpy is imported only when a node runs, so this module stays importable without ROS.
 """
 from __future__ import annotations
 
 import argparse
 import sys
 from typing import Callable
+
+import rclpy
+import rclpy.logging
+from rclpy.executors import ExternalShutdownException
+from rclpy.lifecycle import TransitionCallbackReturn
+from rclpy.utilities import remove_ros_args
 
 EXIT_BAD_INPUT = 2
 
@@ -19,8 +23,6 @@ class NodeStartError(RuntimeError):
 
 def fatal(prog: str, text: str) -> int:
     """Log one FATAL line and return the bad-input exit code."""
-    import rclpy.logging
-
     rclpy.logging.get_logger(prog).fatal(text)
     return EXIT_BAD_INPUT
 
@@ -32,10 +34,6 @@ def run_node(create: Callable[[], object], prog: str, description: str, help_tex
     `create()` may raise NodeStartError or a ValueError (ParameterError) naming the problem. A managed
     node exposes `autostart` (bool) and `start_failure` (the reason a transition failed, already logged
     as its one FATAL line, or "")."""
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-    from rclpy.utilities import remove_ros_args
-
     argv = sys.argv if argv is None else argv
     parser = argparse.ArgumentParser(prog=prog, description=description, epilog=help_text,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -48,8 +46,6 @@ def run_node(create: Callable[[], object], prog: str, description: str, help_tex
         except (NodeStartError, ValueError) as error:
             return fatal(prog, str(error))
         if getattr(node, "autostart", False):
-            from rclpy.lifecycle import TransitionCallbackReturn
-
             for transition in (node.trigger_configure, node.trigger_activate):
                 try:
                     succeeded = transition() == TransitionCallbackReturn.SUCCESS
