@@ -14,12 +14,8 @@ each frame's scores are min-max normalised over the frame's ranked candidates:
 0 for every place the ranking does not list. The winner observes 1; the last listed candidate 0, as
 an unlisted place does (a rule's lowest score says no more than its absence).
 A frame with no decision (empty ranking: too few ballots, a refused frame) observes 0 everywhere;
-it still counts as a frame of the window (path) and still moves the belief (hmm).
-(Measured on development data, benchmarks/bench_sequence.py: rank-based observations, SeqSLAM's
-local contrast across nearby places, a per-place contrast over recent frames, log observations and
-penalised unlisted places did not raise the path's accuracy on Nordland frames 0-499 beyond noise,
-and contrast across nearby places collapses Corridor, where the true place's neighbours are listed
-too; so the observation stays the plain min-max one.)
+it still counts as a frame of the window (path) and still moves the belief (hmm). (Why this
+observation and not another: docs/sequence-calibration-selection.md.)
 
 `path` (SeqSLAM-style, after Milford and Wyeth, ICRA 2012). Over the last n = min(L, frames since
 the last reset) frames and each velocity v of ``linspace(velocity_min, velocity_max, velocity_steps)``
@@ -47,16 +43,13 @@ after a reset). `hmm_lost` 0 is the plain filter (b(lost) stays 0). The lost sta
 place's belief above ``b(lost) * hmm_return / places``, so the filter re-localises from the frames'
 evidence once they fit the map again, however long it was off it. `sequence_length` plays no part.
 The lost state's defaults (hmm_lost 0.03, hmm_return 0.3, hmm_lost_emission 1.1) were chosen on
-development data only: frames 0-499 of Nordland with references 300-399 removed from the map and
-queries 300-399 off it (benchmarks/bench_offmap.py --development), for the highest on-map accuracy.
+development data only (benchmarks/bench_offmap.py --development), for the highest on-map accuracy.
 `hmm_floor` bounds what one frame can say: the fused winner is at most ``1 + 1 / hmm_floor`` times
 as likely as an unlisted place. Fused rankings' errors are not independent from frame to frame (a
 decoy that resembles the query resembles its neighbours too), so a frame's evidence must stay weak
 beside the motion model: the default 1.0 (a likelihood ratio of at most 2 a frame) was chosen on
-development data only (Nordland frames 0-499 and Corridor; see benchmarks/bench_sequence.py),
-as the lowest floor within one standard error of the best there (Borda over HOG and SAD on
-Nordland frames 0-499: 0.848, against 0.856 at 2.0 and 0.788 at the earlier 0.1; Corridor: 1.000
-for floors 0.3 to 2.0).
+development data only (benchmarks/bench_sequence.py), as the lowest floor within one standard error
+of the best there. The figures behind both choices: docs/benchmarks.md.
 The ranking orders places by b (rounded to 1e-9) descending, then by id; confidence = the belief
 within +-hmm_band places of the winner (b sums to 1 - P(lost) over the places, so this is the on-map
 belief's share near the winner times 1 - P(lost)). `SequenceResult.lost` = b(lost);
