@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator
 
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+
 from vpr_msgs_py.dataset import (BALLOT_TOPIC, GROUND_TRUTH_TOPIC, MAP_ORIGIN_TOPIC, MATCH_TOPIC,
                                  QUERY_COMPRESSED_TOPIC, QUERY_POSE_TOPIC, QUERY_TOPIC, REFERENCE_TOPIC)
 from vpr_msgs_py.typestore import vpr_typestore
@@ -102,16 +104,17 @@ def check_types(path: Path, connections: list) -> None:
 
 
 def read_messages(path: str | Path, topics: list[str] | None = None,
-                  short_reads: ShortReads | list[ShortRead] | None = None) -> Iterator[tuple[str, int, Any]]:
+                  short_reads: ShortReads | list[ShortRead] | None = None,
+                  topic_types: dict[str, str] | None = None) -> Iterator[tuple[str, int, Any]]:
     """(topic, receive time ns, deserialised message) of every message on `topics` (all when None).
 
     Topics the bag does not have yield nothing: asked only for such topics, it yields no message.
     A named topic of `TOPIC_TYPES` carrying another type raises BagError before any message. A read
     that ends short of the metadata's counts (see the module) raises PartialBagError after the last
-    readable message, or, with `short_reads`, appends its ShortRead there and ends.
+    readable message, or, with `short_reads`, appends its ShortRead there and ends. `topic_types`,
+    when given, receives what `topics_of` returns (every topic of the bag -> its type) as the bag is
+    opened, before the first message: one opening of the bag gives both.
     """
-    from rosbags.rosbag2 import Reader
-
     path = Path(path)
     if not is_bag(path):
         raise BagError(f"{path} is not a rosbag2 bag (a folder with metadata.yaml and an .mcap file)")
@@ -121,6 +124,8 @@ def read_messages(path: str | Path, topics: list[str] | None = None,
     error = ""
     try:
         with Reader(path) as reader:
+            if topic_types is not None:
+                topic_types.update({c.topic: c.msgtype for c in reader.connections})
             connections = [c for c in reader.connections if topics is None or c.topic in topics]
             if topics is not None:
                 check_types(path, connections)
@@ -149,8 +154,6 @@ def read_messages(path: str | Path, topics: list[str] | None = None,
 
 def topics_of(path: str | Path) -> dict[str, str]:
     """topic -> message type of a bag."""
-    from rosbags.rosbag2 import Reader
-
     try:
         with Reader(Path(path)) as reader:
             return {c.topic: c.msgtype for c in reader.connections}
@@ -162,8 +165,6 @@ class BagWriter:
     """Write messages to a new MCAP bag: `with BagWriter(path) as bag: bag.write(topic, type, msg, t_ns)`."""
 
     def __init__(self, path: str | Path) -> None:
-        from rosbags.rosbag2 import StoragePlugin, Writer
-
         self.path = Path(path)
         if self.path.exists():
             raise BagError(f"{self.path} exists already; remove it or choose another output folder")

@@ -2,7 +2,8 @@
 
 Every reader takes either layout: a dataset bag (map and queries together) or a map bag and a query
 bag apart. A pose is (x, y, z, qx, qy, qz, qw) in the map's frame, metres; None where unknown.
-`read_reference_poses` decodes no image, so the voter reads poses without OpenCV work.
+`read_reference_poses` decodes no image, so the voter reads poses without OpenCV work. Each reader is
+a `..._of` function over the messages `bags.read_messages` yields, for a caller that has read them.
 Compressed images are used as they decode; one whose JPEG structure is broken (`images.jpeg_damage`)
 is named in `ReferenceMap.damaged` or `QueryFrame.damage`. `short_reads`: see `bags.read_messages`.
 """
@@ -10,16 +11,19 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, Iterable
 
 import numpy as np
 
 from vpr_msgs_py.bags import BagError, ShortRead, ShortReads, read_messages, topics_of
 from vpr_msgs_py.dataset import (MAP_ORIGIN_TOPIC, QUERY_COMPRESSED_TOPIC, QUERY_POSE_TOPIC, QUERY_TOPIC,
                                  REFERENCE_TOPIC)
+from vpr_msgs_py.images import ImageError, decode_compressed, decode_image, jpeg_damage
 from vpr_msgs_py.stamps import stamp_to_ns
 
 Pose = tuple[float, float, float, float, float, float, float]
 Reads = ShortReads | list[ShortRead] | None  # where short reads are recorded instead of raised (bags.read_messages)
+Messages = Iterable[tuple[str, int, Any]]  # (topic, receive time ns, message), as `bags.read_messages` yields them
 
 
 class DatasetBagError(BagError):
@@ -80,9 +84,14 @@ def _dense(path: Path, found: dict[int, object]) -> list:
 def read_map_poses(bag: str | Path, short_reads: Reads = None) -> MapPoses:
     """The poses of a map's references (no image is decoded), its reference set, frame and ENU origin."""
     path = Path(bag)
+    return map_poses_of(path, read_messages(path, [REFERENCE_TOPIC, MAP_ORIGIN_TOPIC], short_reads))
+
+
+def map_poses_of(path: Path, messages: Messages) -> MapPoses:
+    """`read_map_poses` of the messages on REFERENCE_TOPIC and MAP_ORIGIN_TOPIC read from `path`."""
     found: dict[int, Pose | None] = {}
     reference_set, frame_id, origin = "", "", None
-    for topic, _, msg in read_messages(path, [REFERENCE_TOPIC, MAP_ORIGIN_TOPIC], short_reads):
+    for topic, _, msg in messages:
         if topic == MAP_ORIGIN_TOPIC:
             origin = (float(msg.latitude), float(msg.longitude), float(msg.altitude))
             continue
@@ -99,13 +108,16 @@ def read_reference_poses(bag: str | Path) -> list[Pose | None]:
 
 def read_reference_map(bag: str | Path, name: str = "", short_reads: Reads = None) -> ReferenceMap:
     """The decoded reference images and poses of a map (or dataset) bag; `name` overrides its set's name."""
-    from vpr_msgs_py.images import ImageError, decode_compressed, decode_image, jpeg_damage
-
     path = Path(bag)
+    return reference_map_of(path, read_messages(path, [REFERENCE_TOPIC], short_reads), name)
+
+
+def reference_map_of(path: Path, messages: Messages, name: str = "") -> ReferenceMap:
+    """`read_reference_map` of the messages on REFERENCE_TOPIC read from `path`."""
     found: dict[int, tuple[np.ndarray, Pose | None]] = {}
     damaged: dict[int, str] = {}
     reference_set = name
-    for _, _, msg in read_messages(path, [REFERENCE_TOPIC], short_reads):
+    for _, _, msg in messages:
         try:
             if len(msg.compressed_image.data):
                 image = decode_compressed(msg.compressed_image.format, msg.compressed_image.data)
@@ -126,11 +138,20 @@ def read_query_frames(bag: str | Path, short_reads: Reads = None) -> list[QueryF
     """Every query image of a dataset or query bag, decoded, in header-stamp order.
 
     A map bag (references, no queries) is refused with advice; a bag with neither gives []."""
-    from vpr_msgs_py.images import ImageError, decode_compressed, decode_image, jpeg_damage
-
     path = Path(bag)
+    frames = query_frames_of(path, read_messages(path, [QUERY_TOPIC, QUERY_COMPRESSED_TOPIC], short_reads))
+    if not frames and REFERENCE_TOPIC in topics_of(path):
+        raise DatasetBagError(f"{path} is a map bag (reference images, no queries); play or evaluate a query bag "
+                              f"(vpr-import route RUN_BAG QUERIES --map {path} ... writes one) and pass this map "
+                              "as the reference")
+    return frames
+
+
+def query_frames_of(path: Path, messages: Messages) -> list[QueryFrame]:
+    """The query frames, decoded, in header-stamp order, of the messages on QUERY_TOPIC and
+    QUERY_COMPRESSED_TOPIC read from `path`."""
     frames = []
-    for topic, _, msg in read_messages(path, [QUERY_TOPIC, QUERY_COMPRESSED_TOPIC], short_reads):
+    for topic, _, msg in messages:
         stamp, damage = stamp_to_ns(msg.header.stamp), ""
         try:
             if topic == QUERY_TOPIC:
@@ -140,10 +161,6 @@ def read_query_frames(bag: str | Path, short_reads: Reads = None) -> list[QueryF
         except ImageError as error:
             raise DatasetBagError(f"bag {path}: the query image stamped {stamp} ns does not decode: {error}") from error
         frames.append(QueryFrame(stamp, msg.header.frame_id, image, damage))
-    if not frames and REFERENCE_TOPIC in topics_of(path):
-        raise DatasetBagError(f"{path} is a map bag (reference images, no queries); play or evaluate a query bag "
-                              f"(vpr-import route RUN_BAG QUERIES --map {path} ... writes one) and pass this map "
-                              "as the reference")
     return sorted(frames, key=lambda f: f.stamp_ns)
 
 

@@ -31,6 +31,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from vpr_technique_nodes import compact
+from vpr_technique_nodes.compact import encode
 from vpr_technique_nodes.technique import Progress, Technique, pick
 
 
@@ -68,8 +70,6 @@ def cache_file(technique: Technique, images: Sequence[np.ndarray], cache_dir: st
 
 def compact_files(path: Path, dims: int) -> tuple[Path, Path, Path]:
     """The files of a compact map of `dims` beside the full map's `path`: int8 rows, scales, projection."""
-    from vpr_technique_nodes import compact
-
     settings = json.dumps({"dims": dims, "sample": compact.SAMPLE, "floor": compact.WHITEN_FLOOR, "rows": "int8"},
                           sort_keys=True)
     stem = f"{path.stem}-pca{dims}-{hashlib.sha256(settings.encode()).hexdigest()[:12]}"
@@ -183,8 +183,6 @@ def _foreign(technique: Technique, images: Sequence[np.ndarray], first_row: np.n
         return ""
     described = np.asarray(technique.describe(pick(images, [0])), np.float32)
     if compact:
-        from vpr_technique_nodes.compact import encode
-
         rows, _ = encode(technique.projection.project(described))
         same = rows.shape == (1, len(first_row)) and np.abs(rows[0].astype(int) - first_row.astype(int)).max() <= 1
     else:

@@ -23,6 +23,7 @@ random networks).
 """
 from __future__ import annotations
 
+from collections import OrderedDict
 import hashlib
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -313,8 +314,6 @@ def file_digest(path: str | Path) -> str:
 def build_network(net: CaffeNet):
     """The torch module of a network: an nn.Sequential whose children are named as the Caffe layers;
     its output is the blob `net.output`."""
-    from collections import OrderedDict
-
     import torch.nn as nn
 
     modules, channels = OrderedDict(), {net.input: net.input_shape[0]}

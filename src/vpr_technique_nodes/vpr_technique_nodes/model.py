@@ -35,6 +35,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
+import yaml
 
 from vpr_technique_nodes.cnn import IMAGENET_MEAN, IMAGENET_STD, import_torch
 from vpr_technique_nodes.technique import Technique, TechniqueError, l2_normalise
@@ -96,8 +97,6 @@ def network_input(image: np.ndarray, settings: Settings) -> np.ndarray:
 
 def read_sidecar(path: Path) -> dict[str, Any]:
     """The settings in the model's sidecar (FILE.yaml beside it; {} without one)."""
-    import yaml
-
     sidecar = path.with_suffix(".yaml")
     if not sidecar.is_file():
         return {}

@@ -15,18 +15,16 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from vpr_msgs_py.dataset import query_index
+from vpr_msgs_py.bags import BagError, is_bag, read_messages
+from vpr_msgs_py.dataset import BALLOT_TOPIC, query_index
 from vpr_msgs_py.numeric_pickle import RefusedPickle, load_npy
+from vpr_msgs_py.stamps import stamp_to_ns
 from vpr_technique_nodes.technique import Query, Ranking, Technique, TechniqueError, top_k
 
 
 def load_ballots_matrix(path: Path, label: str) -> np.ndarray:
     """(queries, references) matrix of a ballots bag: each query row holds the technique's recorded
     scores at its ranked ids and -inf elsewhere."""
-    from vpr_msgs_py.bags import BagError, read_messages
-    from vpr_msgs_py.dataset import BALLOT_TOPIC
-    from vpr_msgs_py.stamps import stamp_to_ns
-
     rows: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     references = 0
     try:
@@ -74,8 +72,6 @@ class Precomputed(Technique):
     def __post_init__(self) -> None:
         self.name = self.label
         if self.matrix is None:
-            from vpr_msgs_py.bags import is_bag
-
             path = Path(self.matrix_path)
             self.matrix = load_ballots_matrix(path, self.label) if is_bag(path) else load_vpr_bench_matrix(path)
         self.references = np.zeros((self.matrix.shape[1], 0), np.float32)  # the map is the matrix's columns

@@ -14,10 +14,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from rosbags.rosbag2 import Reader
 
-from vpr_msgs_py.bags import BagError, is_bag
-from vpr_msgs_py.dataset import image_order
+from vpr_msgs_py.bags import BagError, is_bag, read_messages
+from vpr_msgs_py.dataset import REFERENCE_TOPIC, image_order
 from vpr_msgs_py.dataset_bags import read_reference_map
+from vpr_msgs_py.images import decode_compressed, decode_image
+from vpr_msgs_py.typestore import vpr_typestore
 from vpr_technique_nodes.technique import TechniqueError
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".ppm", ".pgm")
@@ -65,17 +68,12 @@ class LazyImages(Sequence):
         return image
 
     def _messages(self):
-        from vpr_msgs_py.bags import read_messages
-        from vpr_msgs_py.dataset import REFERENCE_TOPIC
-
         for position, (_, _, msg) in enumerate(read_messages(self.bag, [REFERENCE_TOPIC])):
             if int(msg.reference_id) != position:  # not stored in id order: read the whole map once
                 raise LookupError
             yield msg
 
     def _decode(self, msg: Any) -> np.ndarray:
-        from vpr_msgs_py.images import decode_compressed, decode_image
-
         if len(msg.compressed_image.data):
             return decode_compressed(msg.compressed_image.format, msg.compressed_image.data)
         img = msg.image
@@ -128,10 +126,6 @@ class LazyImages(Sequence):
 def open_reference(source: str | Path, name: str = "") -> ReferenceSet:
     """The reference set of `load_reference`, its images read lazily (`LazyImages`) and its `identity` taken
     from the files and the bag's metadata, so that a map whose descriptors are cached is never decoded."""
-    from rosbags.rosbag2 import Reader
-
-    from vpr_msgs_py.dataset import REFERENCE_TOPIC
-
     path = Path(source)
     if not str(source):
         raise TechniqueError("no reference set: set the `reference` parameter to a map bag or an image folder")
@@ -148,8 +142,6 @@ def open_reference(source: str | Path, name: str = "") -> ReferenceSet:
         if first is None:
             return load_reference(path, name)  # no references, or of another type: the eager reader says so
         if not name:
-            from vpr_msgs_py.typestore import vpr_typestore
-
             name = vpr_typestore().deserialize_cdr(first[2], first[0].msgtype).reference_set
         identity = {"bag": str(path.resolve()), "files": _files(sorted(p for p in path.iterdir() if p.is_file())),
                     "references": count}

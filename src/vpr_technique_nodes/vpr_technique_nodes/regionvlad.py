@@ -28,6 +28,9 @@ array (words x channels) of the centres is accepted as well.
 """
 from __future__ import annotations
 
+import builtins
+import collections
+import copyreg
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -147,16 +150,10 @@ class VocabularyUnpickler(NumericUnpickler):
         if module.split(".")[0] == "sklearn":
             return EstimatorState
         if module == "collections" and name in ("defaultdict", "OrderedDict"):
-            import collections
-
             return getattr(collections, name)
         if module in ("copy_reg", "copyreg") and name == "_reconstructor":
-            import copyreg
-
             return copyreg._reconstructor
         if module in ("__builtin__", "builtins") and name in self.BUILTINS:
-            import builtins
-
             return getattr(builtins, name)
         return super().allowed(module, name)
 

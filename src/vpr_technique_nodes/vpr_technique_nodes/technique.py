@@ -21,6 +21,8 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from vpr_technique_nodes import compact
+from vpr_technique_nodes.compact import Projection
 from vpr_technique_nodes.featureless import MIN_CONTRAST, contrast, tied
 
 DESCRIBE_CHUNK = 256  # reference images described at once by `fit`, so that a large map never exists twice
@@ -190,7 +192,6 @@ class Technique(abc.ABC):
                 and descriptors.flags.c_contiguous  # a cached map stays mapped
             self.references = descriptors if mapped else np.ascontiguousarray(descriptors, dtype=np.float32)
             return
-        from vpr_technique_nodes import compact
 
         ids = compact.sample_ids(count)
         if descriptors is not None:
@@ -225,8 +226,6 @@ class Technique(abc.ABC):
                      full: np.ndarray | None = None) -> None:
         """Take a compact map saved earlier: int8 rows, their scales, the projection (`Projection.to_array`)
         and, for rerank, the full descriptors."""
-        from vpr_technique_nodes.compact import Projection
-
         self.references, self.scales, self.projection = rows, scales, Projection.from_array(projection)
         self.full = full
 
@@ -241,7 +240,6 @@ class Technique(abc.ABC):
         scored by the full descriptors' dot product, every other reference -inf (not ranked)."""
         if self.projection is None:
             return queries @ self.references.T
-        from vpr_technique_nodes import compact
 
         scores = compact.similarity(self.projection.project(queries), self.references, self.scales)
         if self.rerank <= 0 or self.full is None:

@@ -6,6 +6,8 @@ diagnostics), so the documentation cannot drift from what the nodes declare (a t
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 from vpr_msgs_py.parameters import markdown_table as parameter_table
 from vpr_msgs_py.topics import markdown_table as topic_table
 from vpr_technique_nodes.technique_interface import COMMON_PARAMETERS, TECHNIQUE_TOPICS, own_parameters
@@ -72,8 +74,6 @@ def section() -> str:
 
 def write_into(path: str) -> None:
     """Replace the generated section of a Markdown file (between BEGIN and END) with `section()`."""
-    from pathlib import Path
-
     text = Path(path).read_text()
     start, end = text.find(BEGIN), text.find(END)
     if not 0 <= start < end:

@@ -21,8 +21,12 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
+from vpr_msgs_py.bags import BagError
 from vpr_msgs_py.dataset import QUERY_COMPRESSED_TOPIC, QUERY_TOPIC
+from vpr_msgs_py.dataset_bags import read_query_frames
 from vpr_msgs_py.diagnostics import ballot_readers
+from vpr_msgs_py.images import encode_rgb8
+from vpr_msgs_py.stamps import ns_to_stamp
 
 # Frames the reliable writer keeps for a subscriber that has not acknowledged them. When a subscriber
 # dies (kill -9), DDS takes seconds to notice; with a shallow history the writer blocks on the dead
@@ -43,8 +47,6 @@ EXIT_NO_READER = 1
 def query_frames(bag: Path) -> list[tuple[int, str, object]]:
     """(stamp_ns, camera frame id, BGR image) of every query in a dataset or query bag, in stamp order
     ([] for a bag without queries; a map bag is refused with advice, see `vpr_msgs_py.dataset_bags`)."""
-    from vpr_msgs_py.dataset_bags import read_query_frames
-
     return [(f.stamp_ns, f.frame_id, f.image) for f in read_query_frames(bag)]
 
 
@@ -115,10 +117,6 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rclpy.utilities import remove_ros_args
     from sensor_msgs.msg import Image
-
-    from vpr_msgs_py.bags import BagError
-    from vpr_msgs_py.images import encode_rgb8
-    from vpr_msgs_py.stamps import ns_to_stamp
 
     argv = sys.argv if argv is None else argv
     parser = argparse.ArgumentParser(prog="vpr-play", description=__doc__.splitlines()[0])

@@ -4,6 +4,7 @@ A check that the interfaces, rclpy and Fast DDS work together across processes.
 """
 from __future__ import annotations
 
+import argparse
 import subprocess
 import sys
 import time
@@ -32,8 +33,6 @@ def listen(timeout: float = 20.0) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    import argparse
-
     import rclpy
     from rclpy.utilities import remove_ros_args
 

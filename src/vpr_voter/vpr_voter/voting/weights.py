@@ -10,6 +10,8 @@ import math
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
+import yaml
+
 
 def _weight(value: Any) -> float | None:
     """The weight `value` stands for: a finite non-negative number, else None."""
@@ -22,8 +24,6 @@ def _weight(value: Any) -> float | None:
 
 def _file_items(path: Path) -> list[tuple[str, float]]:
     """(technique, weight) of a YAML/JSON file, in its order. ValueError names the file and the line."""
-    import yaml
-
     try:
         text = path.read_text()
     except UnicodeDecodeError:
@@ -92,7 +92,5 @@ def weights_for(techniques: Sequence[str], weights: Mapping[str, float]) -> list
 
 
 def write_weights(path: str | Path, weights: Mapping[str, float], comment: str = "") -> None:
-    import yaml
-
     text = (f"# {comment}\n" if comment else "") + yaml.safe_dump({"weights": {k: float(v) for k, v in weights.items()}})
     Path(path).write_text(text)
