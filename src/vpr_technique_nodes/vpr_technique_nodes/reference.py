@@ -123,6 +123,20 @@ class LazyImages(Sequence):
         return self.take([index % self.count])[0]
 
 
+def folder_images(path: Path) -> list[str]:
+    """The image files of a reference folder, in natural order (as `vpr-import folder` numbers them).
+    Raises TechniqueError when `path` is no folder or holds no image."""
+    if not path.is_dir():
+        raise TechniqueError(f"reference {path} is neither a dataset bag nor a folder of images")
+    try:
+        names, _ = image_order(p.name for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    except ValueError as error:
+        raise TechniqueError(f"reference folder {path}: {error}") from error
+    if not names:
+        raise TechniqueError(f"reference folder {path} holds no images ({', '.join(IMAGE_SUFFIXES)})")
+    return names
+
+
 def open_reference(source: str | Path, name: str = "") -> ReferenceSet:
     """The reference set of `load_reference`, its images read lazily (`LazyImages`) and its `identity` taken
     from the files and the bag's metadata, so that a map whose descriptors are cached is never decoded."""
@@ -146,14 +160,7 @@ def open_reference(source: str | Path, name: str = "") -> ReferenceSet:
         identity = {"bag": str(path.resolve()), "files": _files(sorted(p for p in path.iterdir() if p.is_file())),
                     "references": count}
         return ReferenceSet(name, LazyImages(count, bag=path), [None] * count, identity)
-    if not path.is_dir():
-        raise TechniqueError(f"reference {path} is neither a dataset bag nor a folder of images")
-    try:
-        names, _ = image_order(p.name for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
-    except ValueError as error:
-        raise TechniqueError(f"reference folder {path}: {error}") from error
-    if not names:
-        raise TechniqueError(f"reference folder {path} holds no images ({', '.join(IMAGE_SUFFIXES)})")
+    names = folder_images(path)
     files = [os.path.join(path, n) for n in names]  # strings: Path objects cost seconds at 100,000 images
     identity = {"folder": str(path.resolve()), "files": _files(files)}
     return ReferenceSet(name or f"{path.parent.name}/{path.name}", LazyImages(len(files), folder=files),
@@ -175,14 +182,7 @@ def load_reference(source: str | Path, name: str = "") -> ReferenceSet:
         except BagError as error:
             raise TechniqueError(f"cannot load the reference set from {path}: {error}") from error
         return ReferenceSet(found.reference_set, found.images, found.poses)
-    if not path.is_dir():
-        raise TechniqueError(f"reference {path} is neither a dataset bag nor a folder of images")
-    try:
-        names, _ = image_order(p.name for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
-    except ValueError as error:
-        raise TechniqueError(f"reference folder {path}: {error}") from error
-    if not names:
-        raise TechniqueError(f"reference folder {path} holds no images ({', '.join(IMAGE_SUFFIXES)})")
+    names = folder_images(path)
     images = []
     for file_name in names:
         image = cv2.imread(str(path / file_name), cv2.IMREAD_COLOR)
