@@ -4,7 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from vpr_voter.evaluation.metrics import correct_matches, mcnemar, oracle_bound, pr_curve, recall_at_n
+from vpr_voter.evaluation.metrics import (Z_LEVELS, correct_matches, exact_p_value, mcnemar, oracle_bound, pr_curve,
+                                          recall_at_n)
 
 
 def test_mcnemar_known_table():
@@ -40,6 +41,22 @@ def test_mcnemar_from_25_discordant_pairs_on_is_decided_by_z():
     assert test.test == "z" and test.z == pytest.approx(1.8) and test.p_value > 0.10
     assert test.significant == {"90%": True, "95%": False, "99%": False}
     assert mcnemar(*discordant(16, 8)).test == "exact"  # 24 pairs
+
+
+def test_normal_quantiles_and_exact_p_values_match_their_tables():
+    assert Z_LEVELS == pytest.approx({"90%": 1.6448536, "95%": 1.9599640, "99%": 2.5758293})  # two-sided z tables
+    assert exact_p_value(30, 10) == pytest.approx(2 * sum(math.comb(40, i) for i in range(11)) / 2**40, rel=1e-12)
+    assert exact_p_value(3, 40) == pytest.approx(2 * sum(math.comb(43, i) for i in range(4)) / 2**43, rel=1e-12)
+    assert exact_p_value(7, 7) == exact_p_value(7, 6) == 1.0 and exact_p_value(0, 0) == 1.0
+
+
+def test_exact_p_values_equal_scipys_binomial_test():
+    from scipy.stats import binomtest
+
+    for nsf in range(0, 30):
+        for nfs in range(0, 30):
+            expected = binomtest(nsf, nsf + nfs).pvalue if nsf + nfs else 1.0
+            assert exact_p_value(nsf, nfs) == pytest.approx(expected, rel=1e-12, abs=1e-300), (nsf, nfs)
 
 
 def test_known_pr_curve():

@@ -56,6 +56,8 @@ DEPENDENCIES: dict[str, Dependency] = {
                                        "(Jazzy) package and python3-pytorch-pip is PyPI's multi-GB CUDA build"),
     "onnxruntime": Dependency(None, "onnxruntime", "optional (the onnx extra, the model technique's .onnx files); "
                                                    "rosdistro has no onnxruntime key"),
+    "markdown_it": Dependency(None, "markdown-it-py", "rosdistro has no key for it (Debian and Ubuntu package it as "
+                                                     "python3-markdown-it): pip installs it with the project"),
     **{name: Dependency(name, None, ROS) for name in (
         "rclpy", "rcl_interfaces", "builtin_interfaces", "std_msgs", "sensor_msgs", "geometry_msgs",
         "diagnostic_msgs", "std_srvs", "lifecycle_msgs", "launch", "launch_ros", "ament_index_python", "vpr_msgs",

@@ -35,13 +35,23 @@ PNG = bytes.fromhex("89504e470d0a1a0a0000000d4948445200000001000000010806000000"
 def test_markdown_tables_headings_figures_and_escapes(tmp_path):
     (tmp_path / "fig_k5.png").write_bytes(PNG)
     page = body("# Title <x>\n\nSome **bold** and \\* stars.\n\n| a | n |\n| --- | ---: |\n| <b> | 1.5 |\n\n"
-                "![A caption](fig_k5.png)\n", tmp_path, demote=1, prefix="d-")
+                "![A caption](fig_k5.png)\n![Another](fig_k5.png)\n", tmp_path, demote=1, prefix="d-")
+    page = re.sub(r">\s+<", "><", page)  # the layout between tags aside
     assert '<h2 id="d-title-x">Title &lt;x&gt;</h2>' in page
     assert "<p>Some <strong>bold</strong> and * stars.</p>" in page
-    assert "<th>a</th><th class=right>n</th>" in page and "<td>&lt;b&gt;</td><td class=right>1.5</td>" in page
-    assert re.search(r'<img src="data:image/png;base64,[A-Za-z0-9+/=]+" alt="A caption">', page)
+    assert '<div class="table"><table><thead><tr><th>a</th><th class="right">n</th></tr></thead>' in page
+    assert '<tbody><tr><td>&lt;b&gt;</td><td class="right">1.5</td></tr></tbody></table></div>' in page
+    figure = r'<figure><img src="data:image/png;base64,[A-Za-z0-9+/=]+" alt="{0}"><figcaption>{0}</figcaption></figure>'
+    assert re.search(figure.format("A caption") + figure.format("Another"), page)  # one line each, no <p> around
     with pytest.raises(ReportHtmlError, match="missing.png"):
         body("![x](missing.png)\n", tmp_path)
+
+
+def test_markdown_lists_are_lists_and_raw_html_is_text(tmp_path):
+    page = re.sub(r">\s+<", "><", body("Bags read in part:\n\n- a.bag: 3 of 5\n- b.bag: 1 of 2\n\n<script>x</script>\n",
+                                       tmp_path))
+    assert "<ul><li>a.bag: 3 of 5</li><li>b.bag: 1 of 2</li></ul>" in page  # the damaged-input section's lists
+    assert "<script>" not in page and "&lt;script&gt;x&lt;/script&gt;" in page
 
 
 def rendered(page: Path, tmp_path: Path) -> str:

@@ -29,6 +29,7 @@
   <exec_depend>python3-scipy</exec_depend>
   <!-- rosbags (robot bags without rosbag2) is on PyPI only: a pip key, so `rosdep install` pip-installs it -->
   <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- markdown-it-py (report.html) has no rosdep key yet: pip install markdown-it-py (Debian, Ubuntu: python3-markdown-it) -->
   <!-- launch/ensemble.launch.py -->
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>

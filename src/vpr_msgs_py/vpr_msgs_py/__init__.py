@@ -7,6 +7,7 @@
 - `images`: sensor_msgs images to and from numpy arrays, any depth decoded to 8 bits,
 - `stamps`: header stamps as integer nanoseconds,
 - for the nodes: `parameters` (one table per node), `topics`, `diagnostics` (statuses and their names);
+- `markdown`: the pipe tables of the docs and the evaluation reports;
 - `ros`: the rclpy glue the nodes share (lifecycle base class, `main()`, declaring a table, publishing
   diagnostics), the only subpackage that imports rclpy.
 """

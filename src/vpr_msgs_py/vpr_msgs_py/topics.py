@@ -9,6 +9,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Sequence
 
+from vpr_msgs_py.markdown import pipe_table
+
 
 @dataclass(frozen=True)
 class Topic:
@@ -20,6 +22,5 @@ class Topic:
 
 
 def markdown_table(topics: Sequence[Topic]) -> str:
-    lines = ["| topic | type | direction | QoS | what |", "| --- | --- | --- | --- | --- |"]
-    lines += [f"| `{t.name}` | `{t.type}` | {t.direction} | {t.qos} | {t.description} |" for t in topics]
-    return "\n".join(lines)
+    return "\n".join(pipe_table(["topic", "type", "direction", "QoS", "what"],
+                                ([f"`{t.name}`", f"`{t.type}`", t.direction, t.qos, t.description] for t in topics)))

@@ -1,12 +1,13 @@
 """report.html: the report's summary.md as one self-contained web page, its figures embedded as
 data URIs (no file beside it is needed, no network is reached).
 
-The page is built from summary.md itself, so the two always say the same. The Markdown is the
-subset the report writes: headings (#, ##, ###), paragraphs, pipe tables (a `---:` column is right
-aligned), a figure alone on a line (`![caption](file.png)`, the caption shown under it), **bold**, `code`
-and backslash escapes. A table of contents after the title links every section (## heading).
+The page is built from summary.md itself, so the two always say the same. The Markdown is CommonMark
+with GFM's pipe tables (markdown-it-py; raw HTML in it is shown as text, not passed through). On top
+of that HTML: a paragraph of figures only (`![caption](file.png)`, one a line) shows each with its
+caption under it; every image is embedded; a right aligned column (`---:`) has the class `right`;
+each heading has an id, its slug. A table of contents after the title links every section (## heading).
 A cross-dataset report (see `datasets`) appends each dataset's summary.md from its subfolder, one
-heading level down, with that folder's figures.
+heading level down, its ids prefixed by the dataset's slug, with that folder's figures.
 """
 from __future__ import annotations
 
@@ -14,9 +15,11 @@ import base64
 import html
 import re
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
-IMAGE = re.compile(r"^!\[(?P<alt>[^\]]*)\]\((?P<src>[^)\s]+)\)$")
+from markdown_it import MarkdownIt
+from markdown_it.token import Token
+
 STYLE = """
 body { font-family: system-ui, -apple-system, "Segoe UI", sans-serif; margin: 2rem auto; max-width: 72rem;
        padding: 0 1rem; color: #1b1b1b; line-height: 1.45; }
@@ -40,48 +43,26 @@ class ReportHtmlError(RuntimeError):
     """A figure that summary.md names is missing."""
 
 
-def _inline(text: str) -> str:
-    """Escape HTML, then **bold**, `code` and backslash escapes of the report's Markdown."""
-    escapes: list[str] = []
-
-    def keep(match: re.Match) -> str:
-        escapes.append(match.group(1))
-        return f"\x00{len(escapes) - 1}\x00"
-
-    text = re.sub(r"\\([\\`*_\[\]()#|!])", keep, text)
-    text = html.escape(text, quote=False)
-    text = re.sub(r"`([^`]+)`", r"<code>\1</code>", text)
-    text = re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", text)
-    return re.sub("\x00(\\d+)\x00", lambda m: html.escape(escapes[int(m.group(1))]), text)
-
-
-def _cells(line: str) -> list[str]:
-    """The cells of a pipe-table row (a pipe escaped as \\| stays in its cell)."""
-    inner = line.strip()[1:-1] if line.strip().endswith("|") else line.strip()[1:]
-    return [c.strip().replace("\x01", "\\|") for c in inner.replace("\\|", "\x01").split("|")]
-
-
-def _table(lines: list[str]) -> str:
-    head = _cells(lines[0])
-    aligns = ["right" if c.endswith(":") else "" for c in _cells(lines[1])] if len(lines) > 1 else []
-    aligns += [""] * (len(head) - len(aligns))
-
-    def row(cells: list[str], tag: str) -> str:
-        return "<tr>" + "".join(f'<{tag}{" class=right" if a else ""}>{_inline(c)}</{tag}>'
-                                for c, a in zip(cells, aligns)) + "</tr>"
-
-    body = "".join(row(_cells(line), "td") for line in lines[2:])
-    return f'<div class="table"><table><thead>{row(head, "th")}</thead><tbody>{body}</tbody></table></div>'
-
-
-def _figure(alt: str, src: str, folder: Path) -> str:
+def _data_uri(src: str, folder: Path) -> str:
     path = folder / src
     if not path.is_file():
         raise ReportHtmlError(f"summary.md in {folder} names the figure {src}, which is missing")
-    data = base64.b64encode(path.read_bytes()).decode("ascii")
     mime = "image/svg+xml" if path.suffix == ".svg" else "image/png"
-    return (f'<figure><img src="data:{mime};base64,{data}" alt="{html.escape(alt)}">'
-            f"<figcaption>{html.escape(alt)}</figcaption></figure>")
+    return f"data:{mime};base64,{base64.b64encode(path.read_bytes()).decode('ascii')}"
+
+
+def _image(renderer: Any, tokens: Sequence[Token], idx: int, options: Any, env: dict[str, Any]) -> str:
+    """An image embedded from env["folder"]; in a paragraph of figures, with its caption under it."""
+    token = tokens[idx]
+    alt = html.escape(token.content)
+    image = f'<img src="{_data_uri(token.attrGet("src"), env["folder"])}" alt="{alt}">'
+    return f"<figure>{image}<figcaption>{alt}</figcaption></figure>" if token.meta.get("figure") else image
+
+
+MARKDOWN = MarkdownIt("commonmark", {"html": False}).enable("table")
+MARKDOWN.add_render_rule("image", _image)
+MARKDOWN.add_render_rule("table_open", lambda renderer, tokens, idx, options, env: '<div class="table"><table>\n')
+MARKDOWN.add_render_rule("table_close", lambda renderer, tokens, idx, options, env: "</table></div>\n")
 
 
 def slug(text: str) -> str:
@@ -90,43 +71,21 @@ def slug(text: str) -> str:
 
 def body(markdown: str, folder: Path, demote: int = 0, prefix: str = "") -> str:
     """The HTML of the report's Markdown, figures read from `folder` and embedded; headings `demote`d
-    by that many levels and their ids prefixed by `prefix`."""
-    out: list[str] = []
-    paragraph: list[str] = []
-    lines = markdown.splitlines()
-
-    def flush() -> None:
-        if paragraph:
-            out.append(f"<p>{_inline(' '.join(paragraph))}</p>")
-            paragraph.clear()
-
-    i = 0
-    while i < len(lines):
-        line = lines[i].rstrip()
-        if not line.strip():
-            flush()
-        elif line.startswith("#"):
-            flush()
-            level = min(len(line) - len(line.lstrip("#")) + demote, 6)
-            text = line.lstrip("#").strip()
-            out.append(f'<h{level} id="{prefix}{slug(text)}">{_inline(text)}</h{level}>')
-        elif line.startswith("|"):
-            flush()
-            table = []
-            while i < len(lines) and lines[i].startswith("|"):
-                table.append(lines[i])
-                i += 1
-            out.append(_table(table))
-            continue
-        elif IMAGE.match(line.strip()):
-            flush()
-            match = IMAGE.match(line.strip())
-            out.append(_figure(match["alt"], match["src"], folder))
-        else:
-            paragraph.append(line.strip())
-        i += 1
-    flush()
-    return "\n".join(out)
+    by that many levels (at most to h6) and their ids prefixed by `prefix`."""
+    env = {"folder": folder}
+    tokens = MARKDOWN.parse(markdown, env)
+    for i, token in enumerate(tokens):
+        if token.type in ("heading_open", "heading_close"):
+            token.tag = f"h{min(int(token.tag[1:]) + demote, 6)}"
+            if token.type == "heading_open":
+                token.attrSet("id", prefix + slug(tokens[i + 1].content))
+        elif token.type in ("th_open", "td_open") and token.attrGet("style") == "text-align:right":
+            token.attrs = {"class": "right"}
+        elif token.type == "paragraph_open" and all(c.type in ("image", "softbreak") for c in tokens[i + 1].children):
+            token.hidden = tokens[i + 2].hidden = True  # no <p>: the figures stand alone
+            for child in tokens[i + 1].children:
+                child.meta["figure"] = True
+    return MARKDOWN.renderer.render(tokens, MARKDOWN.options, env)
 
 
 SECTION = re.compile(r'<h2 id="(?P<id>[^"]+)">(?P<text>.*?)</h2>')

@@ -12,11 +12,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from statistics import NormalDist
 
 import numpy as np
 
-Z_LEVELS = {"90%": 1.6448536269514722, "95%": 1.959963984540054, "99%": 2.5758293035489004}
 ALPHAS = {"90%": 0.10, "95%": 0.05, "99%": 0.01}  # two-sided error rate of each level
+Z_LEVELS = {level: NormalDist().inv_cdf(1 - alpha / 2) for level, alpha in ALPHAS.items()}  # |z| beyond it: significant
 EXACT_BELOW = 25  # discordant pairs below which the exact binomial test decides (the usual rule)
 EXACT, Z_TEST = "exact", "z"  # McNemar.test: which test decided the marks
 RECALL_NS = tuple(range(1, 26))  # the N of recall@N the report gives (where the rankings are that deep)
@@ -116,11 +117,12 @@ class McNemar:
 
 
 def exact_p_value(nsf: int, nfs: int) -> float:
-    """Two-sided exact binomial p-value of Nsf vs Nfs discordant pairs under H0: each side has p = 1/2."""
+    """Two-sided exact binomial p-value of Nsf vs Nfs discordant pairs under H0: each side has p = 1/2
+    (scipy.stats.binomtest)."""
+    from scipy.stats import binomtest  # here, not at the top: scipy.stats takes 0.6-0.9 s to import
+
     n = nsf + nfs
-    if not n:
-        return 1.0
-    return min(1.0, 2.0 * sum(math.comb(n, i) for i in range(min(nsf, nfs) + 1)) / 2.0**n)
+    return float(binomtest(nsf, n).pvalue) if n else 1.0
 
 
 def mcnemar(correct_a: np.ndarray, correct_b: np.ndarray) -> McNemar:

@@ -13,6 +13,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from vpr_msgs_py.markdown import pipe_table
 from vpr_voter.evaluation.metrics import ALPHAS, EXACT, EXACT_BELOW, mcnemar
 
 DIGITS = 6
@@ -93,9 +94,8 @@ def markdown(entry: Mapping[str, Any], rows: list[str]) -> list[str]:
     columns, cells = matrix(entry, rows)
     best = set(columns) - set(rows)
     head = [f"{c} (technique)" if c in best else c for c in columns]
-    lines = ["| McNemar Z | " + " | ".join(head) + " |", "| --- |" + " ---: |" * len(columns)]
-    for a, row in zip(rows, cells):
-        lines.append(f"| {a} | " + " | ".join("" if c is None else _md(label(c)) for c in row) + " |")
+    lines = pipe_table(["McNemar Z", *head], ([a, *("" if c is None else _md(label(c)) for c in row)]
+                                             for a, row in zip(rows, cells)), "l" + "r" * len(columns))
     exact = sum(c is not None and c["test"] == EXACT for row in cells for c in row)
     total = sum(c is not None for row in cells for c in row)
     return lines + ["", f"{_md(LEGEND)} Here the exact test decided {exact} of {total} cells.", ""]

@@ -1,14 +1,18 @@
 """Poses as numpy arrays: quaternions (x, y, z, w), their Euler angles, headings and planar distances.
 
-A pose array is (N, 7): x, y, z in metres and the unit quaternion qx, qy, qz, qw (ROS order).
-Angles are radians; `wrap` maps them into [-pi, pi). Roll, pitch, yaw are the fixed-axis rotations
-about x, y, z that ROS's 6x6 pose covariance orders after x, y, z.
+A pose array is (N, 7): x, y, z in metres and the unit quaternion qx, qy, qz, qw (ROS order, the order
+scipy.spatial.transform.Rotation takes). Angles are radians; `wrap` maps them into [-pi, pi). Roll, pitch,
+yaw are the fixed-axis rotations about x, y, z that ROS's 6x6 pose covariance orders after x, y, z
+(scipy's extrinsic "xyz" Euler angles); at gimbal lock (pitch within about 1e-7 rad of pi/2 or -pi/2,
+where only yaw - roll or yaw + roll is defined) yaw is 0 and roll carries the rest. The functions that
+read quaternions read each one's rotation: q and -q are one rotation, and any non-zero length will do.
 """
 from __future__ import annotations
 
 from typing import Sequence
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 
 def as_poses(poses: Sequence[Sequence[float]] | np.ndarray) -> np.ndarray:
@@ -30,14 +34,14 @@ def wrap(angle: np.ndarray | float) -> np.ndarray | float:
     return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
 
 
+def _rotations(quaternions: np.ndarray) -> Rotation:
+    """The rotations of (N, 4) or (4,) quaternions (x, y, z, w)."""
+    return Rotation.from_quat(np.asarray(quaternions, dtype=np.float64).reshape(-1, 4))
+
+
 def euler(quaternions: np.ndarray) -> np.ndarray:
     """(N, 3) roll, pitch, yaw of (N, 4) quaternions (x, y, z, w)."""
-    q = np.asarray(quaternions, dtype=np.float64).reshape(-1, 4)
-    x, y, z, w = q.T
-    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return np.stack([roll, pitch, yaw], axis=1)
+    return _rotations(quaternions).as_euler("xyz")
 
 
 def yaw_of(quaternions: np.ndarray) -> np.ndarray:
@@ -46,15 +50,13 @@ def yaw_of(quaternions: np.ndarray) -> np.ndarray:
 
 
 def quaternion_from_yaw(yaw: np.ndarray | float) -> np.ndarray:
-    """(N, 4) quaternions (x, y, z, w) of rotations by `yaw` about z."""
-    yaw = np.atleast_1d(np.asarray(yaw, dtype=np.float64))
-    return np.stack([np.zeros_like(yaw), np.zeros_like(yaw), np.sin(yaw / 2), np.cos(yaw / 2)], axis=1)
+    """(N, 4) quaternions (x, y, z, w) of rotations by `yaw` about z: (0, 0, sin(yaw / 2), cos(yaw / 2))."""
+    return Rotation.from_euler("z", np.atleast_1d(np.asarray(yaw, dtype=np.float64))[:, None]).as_quat()
 
 
 def rotation_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(N,) angle in [0, pi] of the rotation from quaternions a to b (both (N, 4), unit)."""
-    dot = np.abs(np.sum(np.asarray(a).reshape(-1, 4) * np.asarray(b).reshape(-1, 4), axis=1))
-    return 2 * np.arccos(np.clip(dot, 0.0, 1.0))
+    """(N,) angle in [0, pi] of the rotation from quaternions a to b (both (N, 4), or one of them (4,))."""
+    return (_rotations(a).inv() * _rotations(b)).magnitude()
 
 
 def planar_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -64,16 +66,9 @@ def planar_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def slerp(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """(N, 4) spherical linear interpolation from unit quaternions a to b (N, 4) at fractions t (N,)."""
-    a, b = np.asarray(a, np.float64).reshape(-1, 4), np.asarray(b, np.float64).reshape(-1, 4).copy()
-    t = np.asarray(t, np.float64).reshape(-1, 1)
-    dot = np.sum(a * b, axis=1, keepdims=True)
-    b[dot[:, 0] < 0] *= -1  # the shorter way round
-    dot = np.abs(dot)
-    theta = np.arccos(np.clip(dot, -1.0, 1.0))
-    sin = np.sin(theta)
-    near = sin[:, 0] < 1e-6
-    wa = np.where(near[:, None], 1 - t, np.sin((1 - t) * theta) / np.where(near[:, None], 1.0, sin))
-    wb = np.where(near[:, None], t, np.sin(t * theta) / np.where(near[:, None], 1.0, sin))
-    out = wa * a + wb * b
-    return out / np.linalg.norm(out, axis=1, keepdims=True)
+    """(N, 4) spherical linear interpolation from quaternions a to b (N, 4) at fractions t (N,) in [0, 1]:
+    a (a^-1 b)^t, the shorter way round (whatever the sign of b), on a's side of the sphere (the result's
+    dot product with a is >= 0), a unit quaternion."""
+    start = _rotations(a)
+    step = (start.inv() * _rotations(b)).as_rotvec()  # the relative rotation, angle in [0, pi]
+    return (start * Rotation.from_rotvec(np.asarray(t, dtype=np.float64).reshape(-1, 1) * step)).as_quat()

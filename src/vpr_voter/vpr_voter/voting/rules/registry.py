@@ -14,6 +14,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from vpr_msgs_py.markdown import pipe_table
 from vpr_msgs_py.errors import VotingInputError
 
 
@@ -89,12 +90,12 @@ def rule(name: str, *, confidence: str, reference: str, paper: bool = False,
 def markdown_table(rules: dict[str, Rule]) -> str:
     """The table of rules in docs/voting-rules.md: name, whether the paper uses it, definition (with its options),
     confidence, reference."""
-    lines = ["| rule | | definition | confidence | reference |", "| --- | --- | --- | --- | --- |"]
+    rows = []
     for r in rules.values():
         definition = r.definition
         if r.options:
             definition += " Options: " + ", ".join(
                 f"`{k}={o.default}`" + (f" (or {', '.join(c for c in o.choices if c != o.default)})" if o.choices else "")
                 for k, o in r.options.items()) + "."
-        lines.append(f"| `{r.name}` | {'paper' if r.paper else ''} | {definition} | {r.confidence} | {r.reference} |")
-    return "\n".join(lines) + "\n"
+        rows.append([f"`{r.name}`", "paper" if r.paper else "", definition, r.confidence, r.reference])
+    return "\n".join(pipe_table(["rule", None, "definition", "confidence", "reference"], rows)) + "\n"
