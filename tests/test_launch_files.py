@@ -137,10 +137,32 @@ def test_two_nodes_or_two_ballot_names_alike_are_refused():
     ({"bag": "no/such/bag"}, "bag no/such/bag is not a bag"),
     ({"ballots": ""}, "has no matrix_path and the config names no `ballots:`"),
     ({"techniques": [{"technique": "hog", "compressed": True}]}, "vpr-play publishes sensor_msgs/Image"),
+    ({"voter": ["condorcet"]}, "`voter:` must be a mapping of the voter's parameters"),
 ])
 def test_a_config_that_cannot_run_is_refused_saying_what_to_change(config, message):
     with pytest.raises(GraphError, match=message):
         build({**load_config(CONFIG), **config}, base=CONFIG.parent)
+
+
+def test_only_path_parameters_are_resolved_against_the_configs_folder(tmp_path, monkeypatch):
+    """A string naming something under the config's folder is made absolute only where the node's table
+    says it is a path (Param.path): a label, a reference_set such as campus/ref or a topic passes unchanged."""
+    for folder in ("campus/ref", "vpr/ballots", "runs/cache", "elsewhere"):
+        (tmp_path / folder).mkdir(parents=True)
+    (tmp_path / "runs/decisions.jsonl").write_text("")
+    monkeypatch.chdir(tmp_path / "elsewhere")  # where none of them exists
+    replayed = {"technique": "precomputed", "label": "campus/ref", "reference_set": "campus/ref",
+                "ballot_topic": "vpr/ballots"}
+    graph = build({"bag": str(BAG), "ballots": str(BALLOTS),
+                   "techniques": [replayed, {"technique": "sad", "cache_dir": "runs/cache"}],
+                   "voter": {"ballot_topic": "vpr/ballots", "reference_set": "campus/ref",
+                             "record": "runs/decisions.jsonl"}}, base=tmp_path)
+    precomputed, sad = (n.parameters for n in graph.techniques)
+    assert {k: precomputed[k] for k in replayed} == replayed
+    assert sad["cache_dir"] == str(tmp_path / "runs/cache")
+    voter = graph.voter.parameters
+    assert (voter["ballot_topic"], voter["reference_set"]) == ("vpr/ballots", "campus/ref")
+    assert voter["record"] == str(tmp_path / "runs/decisions.jsonl") and voter["voters"] == ["campus/ref", "sad"]
 
 
 def test_a_namespace_moves_every_node():

@@ -2,7 +2,8 @@
 import pytest
 
 from vpr_msgs_py.parameters import Param, ParameterError, check, help_text, markdown_table, refusal
-from vpr_technique_nodes.technique_interface import COMMON_PARAMETERS, technique_parameters
+from vpr_technique_nodes.registry import TECHNIQUES
+from vpr_technique_nodes.technique_interface import COMMON_PARAMETERS, own_parameters, technique_parameters
 from vpr_voter.node.interface import VOTER_PARAMETERS
 
 
@@ -42,3 +43,11 @@ def test_every_default_passes_its_own_check_and_help_lists_every_parameter():
     names = [p.name for p in COMMON_PARAMETERS]
     assert len(names) == len(set(names))
     assert {"size", "block"} <= {p.name for p in technique_parameters("hog")} - set(names)
+
+
+def test_the_file_and_folder_parameters_are_marked_as_paths():
+    """What a graph config resolves against its folder (vpr_voter.graph.config): these, no other string."""
+    assert {p.name for p in VOTER_PARAMETERS if p.path} == {"weights", "reference", "calibration", "record"}
+    assert {p.name for p in COMMON_PARAMETERS if p.path} == {"reference", "cache_dir"}
+    assert {p.name for t in TECHNIQUES for p in own_parameters(t) if p.path} == {"matrix_path", "weights",
+                                                                                 "vocabulary", "model"}

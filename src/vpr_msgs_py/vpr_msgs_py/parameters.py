@@ -2,7 +2,8 @@
 sections of docs/ros-interface.md all come from it.
 
 A `Param` states a parameter's name, default (its type follows from it), description, range or
-choices, an optional validator, and when a change takes effect:
+choices, an optional validator, whether it names a file or folder (`path`), and when a change takes
+effect:
 - "run": applied from the next frame (validated in the on-set callback, applied after it);
 - "configure": read when the node is configured; set it while the (managed) node is unconfigured,
   changes in the inactive or active state are refused with that reason;
@@ -14,6 +15,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Mapping, Sequence
+
+from vpr_msgs_py.markdown import pipe_table
 
 WHEN = ("run", "configure", "start")
 STANDARD_PARAMETERS = ("use_sim_time", "start_type_description_service")
@@ -51,6 +54,7 @@ class Param:
     choices: tuple[str, ...] = ()
     when: str = "run"
     validate: Callable[[Any], None] | None = None  # raises ValueError with the reason
+    path: bool = False  # names a file or folder: a graph config's relative value may be relative to its folder
 
     def __post_init__(self) -> None:
         if self.when not in WHEN:
@@ -146,10 +150,9 @@ def help_text(table: Sequence[Param], title: str = "ROS parameters (set with --r
 
 def markdown_table(table: Sequence[Param]) -> str:
     """The documented parameter table of a node (docs/ros-interface.md)."""
-    lines = ["| parameter | default | accepts | takes effect | description |", "| --- | --- | --- | --- | --- |"]
-    for p in table:
-        lines.append(f"| `{p.name}` | `{p.default_text()}` | {p.accepts()} | {WHEN_TEXT[p.when]} | {p.description} |")
-    return "\n".join(lines)
+    return "\n".join(pipe_table(["parameter", "default", "accepts", "takes effect", "description"],
+                                ([f"`{p.name}`", f"`{p.default_text()}`", p.accepts(), WHEN_TEXT[p.when], p.description]
+                                 for p in table)))
 
 
 def refusal(param: Param, configured: bool) -> str | None:

@@ -2,7 +2,7 @@
 technique's own, from the registry), its topics and its diagnostics."""
 from __future__ import annotations
 
-from vpr_msgs_py.parameters import Param
+from vpr_msgs_py.parameters import Param, help_text
 from vpr_msgs_py.topics import Topic
 from vpr_technique_nodes import registry
 from vpr_technique_nodes.featureless import MIN_CONTRAST, SMALL
@@ -25,7 +25,7 @@ COMMON_PARAMETERS: tuple[Param, ...] = (
           f"averaged to {SMALL[0]} x {SMALL[1]} pixels) is below it is featureless, an abstention (0: every frame "
           "is ranked; a ranking whose two best scores tie is an abstention still)", minimum=0.0, maximum=255.0),
     Param("reference", "", "map: a dataset or map bag, or a folder of images (not needed by precomputed "
-          "with a matrix)", when="configure"),
+          "with a matrix)", when="configure", path=True),
     Param("reference_set", "", "name of the map in ballots (empty: the bag's, or PARENT/FOLDER)", when="configure"),
     Param("image_topic", "", f"query images (empty: {IMAGE_TOPIC}, or {COMPRESSED_IMAGE_TOPIC} when compressed)",
           when="configure"),
@@ -36,7 +36,7 @@ COMMON_PARAMETERS: tuple[Param, ...] = (
     Param("ballot_topic", "vpr/ballots", "where ballots go (vpr_msgs/Ballot)", when="configure"),
     Param("device", "cpu", "cpu or cuda[:N], for the torch techniques", when="configure"),
     Param("cache_dir", "", "descriptor cache folder (empty: ~/.cache/vpr-ensemble/descriptors; 'none': no cache)",
-          when="start"),
+          when="start", path=True),
     Param("name", "", "technique name the ballots carry (empty: the technique's)", when="configure"),
     Param("autostart", True, "configure and activate at start (false: wait for a lifecycle manager)", when="start"),
 )
@@ -51,7 +51,8 @@ def own_parameters(technique: str) -> tuple[Param, ...]:
     """The technique's own parameters, with the published defaults of the registry."""
     _, defaults = registry.TECHNIQUES[technique]
     return tuple(Param(name, tuple(default) if isinstance(default, list) else default,
-                       f"{technique}'s own parameter", when="start" if name in FILE_PARAMETERS else "configure")
+                       f"{technique}'s own parameter", when="start" if name in FILE_PARAMETERS else "configure",
+                       path=name in FILE_PARAMETERS)
                  for name, default in defaults.items() if name != "device")
 
 
@@ -62,8 +63,6 @@ def technique_parameters(technique: str) -> tuple[Param, ...]:
 
 def help_epilog() -> str:
     """--help: the common parameters, then each technique's own."""
-    from vpr_msgs_py.parameters import help_text
-
     own = "\n".join(f"  {name:<14}{', '.join(f'{p.name} ({p.default_text()})' for p in own_parameters(name)) or '-'}"
                     for name in registry.TECHNIQUES)
     return help_text(COMMON_PARAMETERS) + "\n\nEach technique's own parameters (read at configure):\n" + own

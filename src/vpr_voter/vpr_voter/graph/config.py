@@ -29,6 +29,12 @@ Config keys (paths relative to the working directory, else to the config's folde
     drain: 4.0                      vpr-launch: seconds left for the last decisions after the bag
     stop_timeout: 10                vpr-launch: seconds between SIGINT and SIGKILL
 
+A node parameter that names a file or folder (`Param.path` in the node's table: a map, weights, a
+calibration or record file, a cache folder...) is relative like the keys above: a relative value holding
+'/' that names nothing in the working directory but something under the config's folder is made absolute.
+Every other value (a `label`, a `reference_set` such as campus/ref, a topic) is passed as the config gives it.
+`parse_config` checks a config and gives it typed (`Config`); `build` makes its Graph.
+
 Defaults the graph fills in: a live technique's `reference` is the map; a precomputed one's
 `matrix_path` is the ballots bag and its `reference_set` the map's; `image_qos` is reliable (both
 players publish reliably, so no frame is lost); the voter's `voters` are the techniques' ballot names
@@ -47,10 +53,14 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import yaml
+from rosbags.rosbag2 import Reader, ReaderError
 
 from vpr_msgs_py.bags import BagError, is_bag, read_messages, topics_of
 from vpr_msgs_py.dataset import BALLOT_TOPIC
 from vpr_msgs_py.parameters import STANDARD_PARAMETERS, Param, ParameterError, by_name, check, renamed_refusal
+from vpr_technique_nodes.registry import TECHNIQUES
+from vpr_technique_nodes.technique_interface import technique_parameters
+from vpr_voter.node.interface import RENAMED_PARAMETERS, VOTER_PARAMETERS
 
 PLAYERS = ("vpr-play", "ros2bag")
 CONFIG_KEYS = ("bag", "map", "ballots", "namespace", "player", "rate", "techniques", "voter", "start_timeout",
@@ -66,6 +76,7 @@ MODULES = {
 TECHNIQUE = ("vpr_technique_nodes", "technique")
 VOTER = ("vpr_voter", "voter")
 PLAYER = ("vpr_voter", "play")
+PLAYER_NAME = "vpr_play"
 
 # What a dataset bag holds (vpr_msgs_py.dataset), found by type and name so that the graph reads the
 # topics the bag really has.
@@ -164,8 +175,38 @@ def with_overrides(config: Mapping[str, Any], *, bag: str = "", ballots: str = "
     return config
 
 
-def build(config: Mapping[str, Any], base: str | Path = ".") -> Graph:
-    """The graph a config describes; `base` is the folder relative config paths may also be relative to."""
+@dataclass(frozen=True)
+class NodeConfig:
+    """A technique's or the voter's entry of a config, checked: its node name, its ROS parameters (declared by
+    the node and valid in its table, path parameters resolved), its remappings."""
+
+    what: str  # how messages name the entry: "technique #2 (precomputed NetVLAD)", "the voter"
+    name: str
+    parameters: dict[str, Any]
+    remappings: tuple[tuple[str, str], ...] = ()
+
+
+@dataclass(frozen=True)
+class Config:
+    """A config checked by `parse_config` (the keys of the module's docstring): bags as absolute paths
+    (`ballots` "" when none), the namespace normalised, numbers as floats, node names unique."""
+
+    bag: str
+    map: str
+    ballots: str
+    namespace: str
+    player: str
+    rate: float
+    techniques: tuple[NodeConfig, ...]
+    voter: NodeConfig
+    start_timeout: float = Graph.start_timeout
+    drain: float = Graph.drain
+    stop_timeout: float = Graph.stop_timeout
+
+
+def parse_config(config: Mapping[str, Any], base: str | Path = ".") -> Config:
+    """The typed config of a config mapping, or GraphError saying what to change; `base` is the folder
+    relative paths may also be relative to (the config's). Reads no bag beyond its existence."""
     base = Path(base)
     unknown = sorted(set(config) - set(CONFIG_KEYS))
     if unknown:
@@ -185,82 +226,50 @@ def build(config: Mapping[str, Any], base: str | Path = ".") -> Graph:
         raise GraphError("`techniques:` must be a list of mappings, one per technique node ({technique: hog, ...})")
     if not entries:
         raise GraphError("the config lists no techniques: add at least one under `techniques:`")
-
-    query_topic, compressed = query_topic_of(bag)
-    reference_set = reference_set_of(map_bag)
     used: dict[str, str] = {}  # node name -> which entry
     ballots_by: dict[str, str] = {}  # ballot technique name -> which entry
-    techniques = []
-    for number, entry in enumerate(entries, 1):
-        label = f" {entry['label']}" if entry.get("label") else ""
-        what = f"technique #{number} ({entry.get('technique', '?')}{label})"
-        parameters = {k: resolve(v, base) for k, v in entry.items() if k not in GRAPH_KEYS}
-        parameters.setdefault("technique", "hog")
-        check_parameters(what, parameters, technique_table(what, parameters["technique"]))
-        parameters.setdefault("image_qos", "reliable")
-        if parameters["technique"] == "precomputed":
-            _replay_defaults(parameters, what, ballots, reference_set, map_bag)
-        else:
-            parameters.setdefault("reference", map_bag)
-        wanted = player == "ros2bag" and compressed
-        if "compressed" in parameters and bool(parameters["compressed"]) != wanted:
-            raise GraphError(f"{what} sets compressed: {parameters['compressed']}, but "
-                             + ("`ros2 bag play` publishes this bag's queries as CompressedImage" if wanted else
-                                "vpr-play publishes sensor_msgs/Image" if player == "vpr-play" else
-                                "this bag's queries are raw sensor_msgs/Image")
-                             + "; remove the key (the graph sets it)")
-        if wanted:
-            parameters["compressed"] = True
-        ballot = ballot_name(parameters)
-        if ballot in ballots_by:
-            raise GraphError(f"{ballots_by[ballot]} and {what} would both cast ballots named {ballot!r}, which the "
-                             "voter counts as one voter; give one of them another `name:`")
-        ballots_by[ballot] = what
-        name = _unique(entry.get("node") or default_node_name(parameters), what, used)
-        techniques.append(NodeSpec(*TECHNIQUE, name, namespace, parameters, _remappings(entry, what)))
-
-    voter_entry = dict(config.get("voter") or {})
-    voter_name = _unique(voter_entry.get("node") or "voter", "the voter", used)
-    voter_parameters = {k: resolve(v, base) for k, v in voter_entry.items() if k not in GRAPH_KEYS}
-    voter_parameters.setdefault("voters", list(ballots_by))
-    voter_parameters.setdefault("reference", map_bag)
-    check_parameters("the voter", voter_parameters, voter_table(), voter_renamed())
-    voter = NodeSpec(*VOTER, voter_name, namespace, voter_parameters, _remappings(voter_entry, "the voter"))
-
-    play_node, command = None, ()
+    techniques = tuple(_technique_entry(number, entry, base, used, ballots_by)
+                       for number, entry in enumerate(entries, 1))
+    voter = _voter_entry(config.get("voter") or {}, base, used)
     if player == "vpr-play":
-        play_node = NodeSpec(*PLAYER, _unique("vpr_play", "the player", used), namespace,
-                             arguments=(bag, "--rate", _text(rate), "--wait-for", str(len(techniques))))
+        _unique(PLAYER_NAME, "the player", used)
+    return Config(bag, map_bag, ballots, namespace, player, rate, techniques, voter,
+                  start_timeout=_number("start_timeout", config.get("start_timeout", Graph.start_timeout)),
+                  drain=_number("drain", config.get("drain", Graph.drain)),
+                  stop_timeout=_number("stop_timeout", config.get("stop_timeout", Graph.stop_timeout)))
+
+
+def build(config: Mapping[str, Any], base: str | Path = ".") -> Graph:
+    """The graph a config describes (`parse_config`, then `graph_of`); `base` is the folder relative config
+    paths may also be relative to."""
+    return graph_of(parse_config(config, base))
+
+
+def graph_of(config: Config) -> Graph:
+    """The graph of a checked config, with the defaults the module's docstring lists read from its bags."""
+    query_topic, compressed = query_topic_of(config.bag)
+    reference_set = reference_set_of(config.map)
+    techniques = tuple(_technique_node(entry, config, reference_set, config.player == "ros2bag" and compressed)
+                       for entry in config.techniques)
+    voter_parameters = dict(config.voter.parameters)
+    voter_parameters.setdefault("voters", [ballot_name(entry.parameters) for entry in config.techniques])
+    voter_parameters.setdefault("reference", config.map)
+    voter = NodeSpec(*VOTER, config.voter.name, config.namespace, voter_parameters, config.voter.remappings)
+    play_node, command = None, ()
+    if config.player == "vpr-play":
+        play_node = NodeSpec(*PLAYER, PLAYER_NAME, config.namespace,
+                             arguments=(config.bag, "--rate", _text(config.rate), "--wait-for", str(len(techniques))))
     else:
-        command = ros2_bag_play_command(bag, query_topic, namespace)
-    return Graph(tuple(techniques), voter, play_node, bag, reference_set, command,
-                 start_timeout=_number("start_timeout", config.get("start_timeout", Graph.start_timeout)),
-                 drain=_number("drain", config.get("drain", Graph.drain)),
-                 stop_timeout=_number("stop_timeout", config.get("stop_timeout", Graph.stop_timeout)))
+        command = ros2_bag_play_command(config.bag, query_topic, config.namespace)
+    return Graph(techniques, voter, play_node, config.bag, reference_set, command, start_timeout=config.start_timeout,
+                 drain=config.drain, stop_timeout=config.stop_timeout)
 
 
 def technique_table(what: str, technique: Any) -> tuple[Param, ...]:
     """The parameters a technique node running `technique` declares (vpr_technique_nodes.technique_interface)."""
-    from vpr_technique_nodes.registry import TECHNIQUES
-    from vpr_technique_nodes.technique_interface import technique_parameters
-
     if technique not in TECHNIQUES:
         raise GraphError(f"{what}: unknown technique {technique!r}; valid techniques: {', '.join(TECHNIQUES)}")
     return technique_parameters(str(technique))
-
-
-def voter_table() -> tuple[Param, ...]:
-    """The parameters the voter node declares (vpr_voter.node.interface)."""
-    from vpr_voter.node.interface import VOTER_PARAMETERS
-
-    return VOTER_PARAMETERS
-
-
-def voter_renamed() -> Mapping[str, str]:
-    """Names the voter no longer has, with what to use (vpr_voter.node.interface)."""
-    from vpr_voter.node.interface import RENAMED_PARAMETERS
-
-    return RENAMED_PARAMETERS
 
 
 def check_parameters(what: str, parameters: Mapping[str, Any], table: tuple[Param, ...],
@@ -364,22 +373,79 @@ def ballots_reference_set(bag: str) -> str | None:
 def first_message_offset_s(bag: str, topic: str) -> float:
     """Seconds from the bag's start to its first message on `topic` (0 when it has none), floored to the ms."""
     try:
-        info = yaml.safe_load((Path(bag) / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-        start = int(info["starting_time"]["nanoseconds_since_epoch"])
-    except (OSError, KeyError, TypeError, yaml.YAMLError) as error:
+        with Reader(Path(bag)) as reader:
+            start = reader.start_time
+    except (OSError, ReaderError) as error:
         raise GraphError(f"cannot read the start time of bag {bag} from its metadata.yaml: {error}") from error
     first = _first_message(bag, [topic])
     return 0.0 if first is None else math.floor((first[0] - start) / 1e6) / 1e3
 
 
+def resolve_paths(parameters: Mapping[str, Any], table: tuple[Param, ...], base: Path) -> dict[str, Any]:
+    """The parameters with the value of each path parameter of `table` (`Param.path`) resolved (`resolve`);
+    the others as they are."""
+    paths = {p.name for p in table if p.path}
+    return {name: resolve(value, base) if name in paths else value for name, value in parameters.items()}
+
+
 def resolve(value: Any, base: Path) -> Any:
-    """A path-like string that exists relative to `base` (the config's folder) but not to the working
-    directory, made absolute; any other value unchanged."""
+    """A relative path (a string holding '/') that exists relative to `base` (the config's folder) but not to
+    the working directory, made absolute; any other value unchanged."""
     if isinstance(value, str) and "/" in value and not os.path.isabs(value) and not Path(value).exists():
         candidate = base / value
         if candidate.exists():
             return str(candidate.resolve())
     return value
+
+
+def _technique_entry(number: int, entry: Mapping[str, Any], base: Path, used: dict[str, str],
+                     ballots_by: dict[str, str]) -> NodeConfig:
+    """Technique #number of the config, checked; its node name is added to `used` and its ballot name to
+    `ballots_by` (each refused when taken)."""
+    label = f" {entry['label']}" if entry.get("label") else ""
+    what = f"technique #{number} ({entry.get('technique', '?')}{label})"
+    parameters = {k: v for k, v in entry.items() if k not in GRAPH_KEYS}
+    parameters.setdefault("technique", "hog")
+    table = technique_table(what, parameters["technique"])
+    check_parameters(what, parameters, table)
+    ballot = ballot_name(parameters)
+    if ballot in ballots_by:
+        raise GraphError(f"{ballots_by[ballot]} and {what} would both cast ballots named {ballot!r}, which the "
+                         "voter counts as one voter; give one of them another `name:`")
+    ballots_by[ballot] = what
+    name = _unique(entry.get("node") or default_node_name(parameters), what, used)
+    return NodeConfig(what, name, resolve_paths(parameters, table, base), _remappings(entry, what))
+
+
+def _voter_entry(entry: Any, base: Path, used: dict[str, str]) -> NodeConfig:
+    """The config's `voter:` mapping, checked; its node name is added to `used`."""
+    what = "the voter"
+    if not isinstance(entry, dict):
+        raise GraphError("`voter:` must be a mapping of the voter's parameters ({rule: condorcet, ...})")
+    name = _unique(entry.get("node") or "voter", what, used)
+    parameters = {k: v for k, v in entry.items() if k not in GRAPH_KEYS}
+    check_parameters(what, parameters, VOTER_PARAMETERS, RENAMED_PARAMETERS)
+    return NodeConfig(what, name, resolve_paths(parameters, VOTER_PARAMETERS, base), _remappings(entry, what))
+
+
+def _technique_node(entry: NodeConfig, config: Config, reference_set: str, compressed: bool) -> NodeSpec:
+    """The technique node of a checked entry, with the graph's defaults; `compressed`: whether it takes
+    CompressedImage (`ros2 bag play` of a bag of them)."""
+    parameters = dict(entry.parameters)
+    parameters.setdefault("image_qos", "reliable")
+    if parameters["technique"] == "precomputed":
+        _replay_defaults(parameters, entry.what, config.ballots, reference_set, config.map)
+    else:
+        parameters.setdefault("reference", config.map)
+    if "compressed" in parameters and bool(parameters["compressed"]) != compressed:
+        raise GraphError(f"{entry.what} sets compressed: {parameters['compressed']}, but "
+                         + ("`ros2 bag play` publishes this bag's queries as CompressedImage" if compressed else
+                            "vpr-play publishes sensor_msgs/Image" if config.player == "vpr-play" else
+                            "this bag's queries are raw sensor_msgs/Image")
+                         + "; remove the key (the graph sets it)")
+    if compressed:
+        parameters["compressed"] = True
+    return NodeSpec(*TECHNIQUE, entry.name, config.namespace, parameters, entry.remappings)
 
 
 def _replay_defaults(parameters: dict[str, Any], what: str, ballots: str, reference_set: str, map_bag: str) -> None:

@@ -28,6 +28,8 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+import yaml
+
 from vpr_msgs_py.diagnostics import ballot_readers
 from vpr_voter.graph.config import PLAYERS, Graph, GraphError, NodeSpec, build, load_config, with_overrides
 
@@ -35,8 +37,6 @@ from vpr_voter.graph.config import PLAYERS, Graph, GraphError, NodeSpec, build, 
 def parameter_text(value: Any) -> str:
     """`value` as the text of `-p name:=TEXT`, which ROS reads as YAML (strings YAML would read as
     something else are quoted)."""
-    import yaml
-
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, (int, float)):

@@ -7,24 +7,21 @@ from __future__ import annotations
 
 from vpr_msgs_py.parameters import Param
 from vpr_msgs_py.topics import Topic
+from vpr_voter.voting.profile import parse_tie_break
+from vpr_voter.voting.rules import get_rule
 from vpr_voter.voting.vote import DEFAULT_FALLBACK_RULE
+from vpr_voter.voting.weights import parse_weights
 
 
 def _rule(name: str) -> None:
-    from vpr_voter.voting.rules import get_rule
-
     get_rule(name)
 
 
 def _weights(text: str) -> None:
-    from vpr_voter.voting.weights import parse_weights
-
     parse_weights(text)
 
 
 def _tie_break(text: str) -> None:
-    from vpr_voter.voting.profile import parse_tie_break
-
     parse_tie_break(text)
 
 
@@ -60,7 +57,7 @@ VOTER_PARAMETERS: tuple[Param, ...] = (
     Param("reference_count", 0, "references in the map; ids at or beyond it are rejected (0: the map's, or "
           "learned from the first frame)", minimum=0, maximum=2**32 - 1),
     Param("weights", "", "per-technique weights, 'hog=1.5,sad=0.5' or a YAML/JSON file", validate=_weights,
-          when="start"),
+          when="start", path=True),
     Param("tie_break", "total,id", "tie-break chain after the rule's score: 'total,id' or 'id'",
           validate=_tie_break),
     Param("ballot_topic", "vpr/ballots", "ballots to vote on (vpr_msgs/Ballot)", when="configure"),
@@ -68,7 +65,7 @@ VOTER_PARAMETERS: tuple[Param, ...] = (
     Param("pose_topic", "vpr/pose", "pose of the matched place (geometry_msgs/PoseWithCovarianceStamped)",
           when="configure"),
     Param("reference", "", "map bag: its reference poses give the pose output, its name and size fix "
-          "reference_set and reference_count (optional)", when="configure"),
+          "reference_set and reference_count (optional)", when="configure", path=True),
     Param("map_frame", "map", "frame_id of the published pose"),
     Param("min_confidence", 0.0, "no pose is published below this confidence", minimum=0.0, maximum=1.0),
     Param("pose_candidates", 5, "top-ranked places whose poses make the pose and its covariance", minimum=1,
@@ -95,8 +92,8 @@ VOTER_PARAMETERS: tuple[Param, ...] = (
           minimum=1e-9, maximum=1e6),
     Param("calibration", "", "calibration file of vpr-evaluate --calibrate: PlaceMatch.confidence becomes "
           "P(correct) (it must hold an entry for the rule and sequence stage, and for K = ballot_depth when set)",
-          when="start"),
-    Param("record", "", "JSON-lines file every decision is appended to (optional)", when="start"),
+          when="start", path=True),
+    Param("record", "", "JSON-lines file every decision is appended to (optional)", when="start", path=True),
     Param("autostart", True, "configure and activate at start (false: wait for a lifecycle manager)",
           when="start"),
 )
