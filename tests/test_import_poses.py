@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from vpr_voter.stages.geometry import quaternion_from_yaw, rotation_angle, slerp, yaw_of
-from vpr_voter.importers.ground_truth import references_within
+from vpr_voter.importers.ground_truth import PlacesNear
 from vpr_voter.importers.poses import (KeyframeSelector, PoseStream, enu_from_geodetic, headings_from_track,
                                        interpolate)
 
@@ -72,8 +72,8 @@ def test_ground_truth_is_the_references_within_the_radius_and_angle():
     refs = [(0, 0, 0, *quaternion_from_yaw(0)[0]), (4, 3, 50, *quaternion_from_yaw(0)[0]), None,
             (6, 0, 0, *quaternion_from_yaw(math.pi)[0])]
     query = (0, 0, 0, *quaternion_from_yaw(0.1)[0])
-    assert references_within([query], refs, radius=5.0) == [[0, 1]]  # horizontal: z of 50 m does not count
-    assert references_within([query], refs, radius=6.0) == [[0, 1, 3]]
-    assert references_within([query], refs, radius=6.0, angle_deg=45) == [[0, 1]]
+    assert PlacesNear(refs, radius=5.0).correct_ids(query) == [0, 1]  # horizontal: z of 50 m does not count
+    assert PlacesNear(refs, radius=6.0).correct_ids(query) == [0, 1, 3]
+    assert PlacesNear(refs, radius=6.0, angle_deg=45).correct_ids(query) == [0, 1]
     with pytest.raises(ValueError, match="radius must be > 0"):
-        references_within([query], refs, radius=0.0)
+        PlacesNear(refs, radius=0.0)

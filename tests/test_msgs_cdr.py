@@ -7,7 +7,8 @@ a test below shows that the comparison still catches a single changed data byte.
 import numpy as np
 import pytest
 
-from vpr_msgs_py.convert import ballot_from_msg, ballot_to_bag, ballot_to_ros
+from vpr_msgs_py.convert import ballot_from_msg, ballot_to_bag
+from vpr_msgs_py.stamps import ns_to_stamp
 from vpr_msgs_py.typestore import vpr_typestore
 from vpr_msgs_py import BallotData
 from helpers.cdr_padding import equal_but_padding
@@ -32,12 +33,22 @@ def sample_ballot(k: int = 5) -> BallotData:
     )
 
 
+def live_ballot(data: BallotData) -> Ballot:
+    """The rclpy Ballot of `data`, built as the technique node builds its ballots (the query image's header)."""
+    msg = Ballot(technique=data.technique, reference_set=data.reference_set, ids=data.ids.tolist(),
+                 scores=data.scores.tolist(), compute_time=float(data.compute_time),
+                 reference_count=int(data.reference_count))
+    msg.header.stamp.sec, msg.header.stamp.nanosec = ns_to_stamp(data.stamp_ns)
+    msg.header.frame_id = data.frame_id
+    return msg
+
+
 @pytest.mark.parametrize("k", [0, 1, 5, 20])
 def test_ballot_cdr_bytes_are_identical(k):
     data = sample_ballot(k)
     store = vpr_typestore()
     ours = bytes(store.serialize_cdr(ballot_to_bag(data, store), "vpr_msgs/msg/Ballot"))
-    theirs = serialize_message(ballot_to_ros(data))
+    theirs = serialize_message(live_ballot(data))
     assert equal_but_padding(ours, theirs, "vpr_msgs/msg/Ballot", store)
     back = ballot_from_msg(deserialize_message(ours, Ballot))
     assert back.ids.tolist() == data.ids.tolist() and back.scores.tolist() == data.scores.tolist()
@@ -66,7 +77,7 @@ def test_the_comparison_catches_one_changed_data_byte():
     data = sample_ballot(5)
     store = vpr_typestore()
     ours = bytearray(store.serialize_cdr(ballot_to_bag(data, store), "vpr_msgs/msg/Ballot"))
-    theirs = serialize_message(ballot_to_ros(data))
+    theirs = serialize_message(live_ballot(data))
     ours[-1] ^= 1  # the last byte of reference_count
     assert not equal_but_padding(bytes(ours), theirs, "vpr_msgs/msg/Ballot", store)
 

@@ -13,7 +13,7 @@ import pytest
 from vpr_msgs_py.errors import InvalidBallotError, VotingInputError
 from vpr_voter.voting.result import NO_DECISION
 from vpr_voter.voting.rules import PAPER_RULES, RULES
-from vpr_voter.voting.vote import rule_names, vote, vote_batch, warm_up
+from vpr_voter.voting.vote import vote, vote_batch, warm_up
 
 A, B, C, D = 10, 20, 30, 40
 SCALE = float(os.environ.get("VPR_RULE_TEST_SCALE", "1"))
@@ -98,7 +98,7 @@ def test_unanimous_first_choice_wins_every_rule():
     for _ in range(scaled(20)):
         ballots = [([A] + rng.permutation([B, C, D])[: rng.integers(0, 4)].tolist(), None) for _ in range(5)]
         ballots = [(ids, sorted(rng.random(len(ids)), reverse=True)) for ids, _ in ballots]
-        for name in rule_names():
+        for name in RULES:
             assert vote(name, ballots).winner == A, name
 
 
@@ -166,7 +166,7 @@ def test_rankings_order_every_candidate_by_score_then_the_tie_break_chain(rule, 
             assert result.ranking.tolist() == expected
 
 
-@pytest.mark.parametrize("rule", rule_names())
+@pytest.mark.parametrize("rule", list(RULES))
 def test_batch_equals_single_frame(rule):
     rng = np.random.default_rng(sum(map(ord, rule)))
     pool = 7 if rule == "kemeny" else 40
@@ -185,7 +185,7 @@ def test_batch_equals_single_frame(rule):
             assert np.array_equal(single.scores, framed.scores)
 
 
-@pytest.mark.parametrize("rule", rule_names())
+@pytest.mark.parametrize("rule", list(RULES))
 def test_batch_equals_single_frame_on_full_ballots(rule):
     """Every voter ranks K ids (the live voter's usual frame), unit and real weights."""
     rng = np.random.default_rng(17 + len(rule))
@@ -236,7 +236,7 @@ def test_single_frame_equals_batch_across_weights_and_shapes(rule, weights):
             assert np.array_equal(single.scores, framed.scores), (k, pool, f)
 
 
-@pytest.mark.parametrize("rule", rule_names())
+@pytest.mark.parametrize("rule", list(RULES))
 def test_integer_weights_equal_repeated_ballots(rule):
     rng = np.random.default_rng(5 + len(rule))
     for _ in range(scaled(100)):
@@ -256,7 +256,7 @@ def test_integer_weights_equal_repeated_ballots(rule):
         assert weighted.confidence == pytest.approx(plain.confidence)
 
 
-@pytest.mark.parametrize("rule", rule_names())
+@pytest.mark.parametrize("rule", list(RULES))
 def test_confidence_lies_in_unit_interval(rule):
     rng = np.random.default_rng(99)
     ids, scores = random_batch(rng, scaled(200), 5, 4, 7 if rule == "kemeny" else 30)

@@ -1,7 +1,7 @@
 """vpr_msgs/Ballot messages to and from `BallotData`.
 
-`ballot_from_msg` reads either an rclpy message or a rosbags one (the same fields); the two
-writers build one or the other. Neither imports rclpy at module import time.
+`ballot_from_msg` reads either an rclpy message or a rosbags one (the same fields); `ballot_to_bag`
+builds a rosbags one (the nodes build their rclpy Ballot themselves). Nothing here imports rclpy.
 """
 from __future__ import annotations
 
@@ -25,26 +25,6 @@ def ballot_from_msg(msg: Any) -> BallotData:
         reference_count=int(msg.reference_count),
         frame_id=str(msg.header.frame_id),
     )
-
-
-def ballot_to_ros(ballot: BallotData, header: Any | None = None) -> Any:
-    """An rclpy `vpr_msgs.msg.Ballot`; `header` (the query image's) is copied when given."""
-    from std_msgs.msg import Header
-    from vpr_msgs.msg import Ballot
-
-    msg = Ballot()
-    if header is None:
-        header = Header()
-        header.stamp.sec, header.stamp.nanosec = ns_to_stamp(ballot.stamp_ns)
-        header.frame_id = ballot.frame_id
-    msg.header = header
-    msg.technique = ballot.technique
-    msg.reference_set = ballot.reference_set
-    msg.ids = ballot.ids.tolist()
-    msg.scores = ballot.scores.tolist()
-    msg.compute_time = float(ballot.compute_time)
-    msg.reference_count = int(ballot.reference_count)
-    return msg
 
 
 def ballot_to_bag(ballot: BallotData, store: Any) -> Any:

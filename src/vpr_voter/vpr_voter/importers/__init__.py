@@ -2,7 +2,8 @@
 
 - `vprbench`: a VPR-Bench folder -> dataset bag; VPR-Bench precomputed matrices -> ballots bag,
 - `route`: a robot's rosbag (images + poses) -> map bag, or query bag with ground truth from poses,
-- `folder`: a folder of images (+ a CSV of poses) -> map bag,
+- `folder`: a folder of images (+ a CSV of poses) -> map bag, or query bag as route makes,
+- `queries`: the query bags of both (images, poses, ground truth from poses),
 - `robot_bag`: reading any rosbag2 / ROS 1 bag's image and pose topics (rosbags, no ROS),
 - `poses`, `ground_truth`: the pure parts (interpolation, local ENU frame, keyframes; places within R m),
 - `files`, `messages`, `output`: image files in natural order, message builders, atomic output folders.

@@ -5,6 +5,7 @@ import errno
 import os
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from vpr_msgs_py.dataset import image_order
@@ -48,8 +49,6 @@ def image_format(path: Path) -> str:
 
 def decoded(path: Path) -> np.ndarray:
     """The image of `path` (BGR or gray uint8); raises DatasetImportError when it does not decode."""
-    import cv2
-
     try:
         data = np.frombuffer(path.read_bytes(), np.uint8)
     except OSError as error:

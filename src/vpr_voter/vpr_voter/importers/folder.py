@@ -9,7 +9,7 @@ Map (`vpr-import folder DIR MAP [--poses CSV]`): image i is reference i, stamped
 Queries (`... DIR QUERIES --poses CSV --map MAP --gt-radius R [--gt-angle DEG]`): folder images have no
 stamps, so image i is the query stamped on a fixed grid, the dataset layout's `query_stamp_ns(i)` (10 Hz
 from QUERY_START_NS, header and log time), with its CSV pose on /vpr/query/pose and its ground truth: the
-map's references within R m (and DEG degrees) of that pose, empty for a query off the map (`route.QueryWriter`,
+map's references within R m (and DEG degrees) of that pose, empty for a query off the map (`queries.QueryWriter`,
 shared with `vpr-import route`). The CSV's poses are taken to be in the map's frame; a map of GNSS fixes
 (an ENU frame) is refused.
 """
@@ -24,9 +24,9 @@ from vpr_msgs_py.dataset import REFERENCE_TOPIC, query_stamp_ns, reference_stamp
 from vpr_voter.stages.geometry import quaternion_from_yaw
 from vpr_voter.importers import messages
 from vpr_voter.importers.errors import DatasetImportError, ImportSummary
-from vpr_voter.importers.files import decoded, image_files, image_format
+from vpr_voter.importers.files import check_images, image_files, image_format
 from vpr_voter.importers.output import check_new_output, staged_bag
-from vpr_voter.importers.route import COMPRESSED, QueryWriter, check_query_options, load_map
+from vpr_voter.importers.queries import COMPRESSED, QueryWriter, check_query_options, load_map
 
 Pose = tuple[float, float, float, float, float, float, float]
 
@@ -106,8 +106,7 @@ def import_folder(folder: Path, out: Path, poses_csv: Path | None = None, name: 
             raise DatasetImportError(f"{folder / unposed[0]} has no row in {poses_csv}"
                                      + (f" (and {len(unposed) - 1} more images)" if len(unposed) > 1 else "")
                                      + "; give every image a pose, or move it out of the folder")
-    for path in files:
-        decoded(path)
+    check_images(files)
     reference_set = f"{name or folder.name}/ref"
     with staged_bag(out) as target, BagWriter(target) as bag:
         t = bag.types

@@ -31,9 +31,3 @@ class PlacesNear:
             near &= np.abs(wrap(self.yaws - yaw_of(query[3:])[0])) <= self.angle + 1e-12
         return [int(i) for i in self.ids[near]]
 
-
-def references_within(query_poses: Sequence[Sequence[float]], map_poses: Sequence[Sequence[float] | None],
-                      radius: float, angle_deg: float | None = None) -> list[list[int]]:
-    """Per query pose, the ids of the map's references within `radius` m (and `angle_deg`)."""
-    places = PlacesNear(map_poses, radius, angle_deg)
-    return [places.correct_ids(p) for p in query_poses]

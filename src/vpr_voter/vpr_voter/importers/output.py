@@ -17,9 +17,8 @@ import socket
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator
+from typing import Any, Iterator
 
-from vpr_voter.evaluation.output import _writer_alive  # one rule for "the writer is gone", shared with vpr-evaluate
 from vpr_voter.importers.errors import DatasetImportError
 
 STAGING_MARK = ".importing-"
@@ -49,6 +48,25 @@ def write_error(out: Path, error: OSError) -> DatasetImportError:
     return DatasetImportError(f"{out} was not written: {error.strerror or error}{where}")
 
 
+def writer_alive(marker: dict[str, Any]) -> bool:
+    """Whether the process a staging folder's marker names as its writer (`pid` on `host`) may still be
+    writing: False when the marker names no process (a finished or finishing write) or that process is gone
+    from this host; True when it runs, or runs on another host (which cannot be checked). The one rule for
+    stale staging folders of vpr-import and of vpr-evaluate (`evaluation.output`)."""
+    pid, host = marker.get("pid"), marker.get("host")
+    if not isinstance(pid, int):
+        return False
+    if host != socket.gethostname():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
 def remove_stale_staging(out: Path) -> list[Path]:
     """Remove the staging folders of `out` that carry vpr-import's marker and whose writer is gone."""
     removed = []
@@ -59,7 +77,7 @@ def remove_stale_staging(out: Path) -> list[Path]:
                 marker = json.loads((path / MARKER).read_text())
             except (OSError, ValueError):
                 continue
-            if isinstance(marker, dict) and marker.get("written_by") == WRITTEN_BY and not _writer_alive(marker):
+            if isinstance(marker, dict) and marker.get("written_by") == WRITTEN_BY and not writer_alive(marker):
                 shutil.rmtree(path, ignore_errors=True)
                 removed.append(path)
     return removed

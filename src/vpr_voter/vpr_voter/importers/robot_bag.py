@@ -11,6 +11,8 @@ from pathlib import Path
 from typing import Any, Iterator
 
 import numpy as np
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
 
 from vpr_msgs_py.stamps import stamp_to_ns
 from vpr_voter.importers.errors import DatasetImportError
@@ -32,9 +34,6 @@ class RobotBag:
         self._reader: Any = None
 
     def __enter__(self) -> "RobotBag":
-        from rosbags.highlevel import AnyReader
-        from rosbags.typesys import Stores, get_typestore
-
         try:
             self._reader = AnyReader([self.path], default_typestore=get_typestore(Stores.ROS2_JAZZY))
             self._reader.open()

@@ -8,16 +8,21 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from vpr_msgs_py.bags import BagWriter
+from vpr_msgs_py.ballot import BallotData
+from vpr_msgs_py.convert import ballot_to_bag
 from vpr_msgs_py.dataset import (BALLOT_TOPIC, GROUND_TRUTH_TOPIC, QUERY_COMPRESSED_TOPIC, QUERY_TOPIC,
                                  REFERENCE_TOPIC, query_stamp_ns, reference_stamp_ns)
 from vpr_msgs_py.images import encode_rgb8
 from vpr_msgs_py.numeric_pickle import RefusedPickle, load_npy
+from vpr_technique_nodes.precomputed import load_vpr_bench_matrix
+from vpr_technique_nodes.technique import TechniqueError, top_k as rank_top_k
 from vpr_voter.importers import messages
 from vpr_voter.importers.errors import DatasetImportError, ImportSummary
-from vpr_voter.importers.files import decoded, image_files, image_format
+from vpr_voter.importers.files import check_images, decoded, image_files, image_format
 from vpr_voter.importers.output import check_new_output, staged_bag
 
 
@@ -60,8 +65,7 @@ def import_dataset(dataset: Path, out: Path, name: str, raw: bool = False) -> Im
     truth = load_ground_truth(truth_file) if truth_file.exists() else None
     if truth is not None:
         check_truth(truth, len(refs), truth_file, len(queries))
-    for path in refs + queries:
-        decoded(path)
+    check_images(refs + queries)
     reference_set = f"{name}/ref"
     with staged_bag(out) as target, BagWriter(target) as bag:
         t = bag.types
@@ -89,8 +93,6 @@ def import_dataset(dataset: Path, out: Path, name: str, raw: bool = False) -> Im
 def _raw(types, hdr, path: Path):
     image = decoded(path)
     if image.dtype != np.uint8 or (image.ndim == 3 and image.shape[2] != 3):
-        import cv2
-
         image = cv2.imread(str(path), cv2.IMREAD_COLOR)
     encoding, height, width, step, data = encode_rgb8(image)
     return messages.raw_image(types, hdr, encoding, height, width, step, data)
@@ -103,12 +105,6 @@ def _compressed(types, hdr, path: Path):
 def import_ballots(precomputed: Path, out: Path, top_k: int, techniques: list[str] | None,
                    ground_truth: Path | None, name: str) -> ImportSummary:
     """VPR-Bench precomputed matrices -> ballots bag: each technique's top-K per query, on the query grid."""
-    from vpr_msgs_py.ballot import BallotData
-    from vpr_msgs_py.convert import ballot_to_bag
-    from vpr_technique_nodes.precomputed import load_vpr_bench_matrix
-    from vpr_technique_nodes.technique import TechniqueError
-    from vpr_technique_nodes.technique import top_k as rank_top_k
-
     precomputed, out = Path(precomputed), Path(out)
     if top_k < 1:
         raise DatasetImportError(f"--top-k {top_k}: a ballot needs at least one id; choose K >= 1 (e.g. 20)")

@@ -29,7 +29,6 @@ BY_ID, BY_TOTAL = 0, 1  # the tie-break orders a chain comes down to (`tie_break
 # Problems of a frame beyond those of its ballots (`vpr_msgs_py.ballot`'s codes are 1..4).
 WEIGHT_NAN = 11
 WEIGHT_NEGATIVE = 12  # negative or infinite
-ID_AFTER_PADDING = 13  # the batch API's id -1 pads the end of a ballot only
 INSERTION_SORT_MAX = 64  # up to this many labels `rank` sorts by insertion, beyond by merge sort
 
 

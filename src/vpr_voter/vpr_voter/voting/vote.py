@@ -64,10 +64,6 @@ def _drivers(rule: str) -> Drivers:
     return _loops[rule]
 
 
-def rule_names() -> list[str]:
-    return list(RULES)
-
-
 def vote(
     rule: str,
     ballots: Ballots,
