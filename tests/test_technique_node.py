@@ -1,7 +1,9 @@
 """The technique node across processes: bad frames are skipped with a warning, good ones get ballots."""
 from __future__ import annotations
 
+import threading
 import time
+from collections import Counter
 
 import cv2
 import numpy as np
@@ -40,6 +42,45 @@ def image_msg(stamp_sec: int, encoding="rgb8", height=120, width=160, step=None,
     msg.data = data if data is not None else bytes(np.random.default_rng(stamp_sec).integers(0, 255, height * msg.step, dtype=np.uint8))
     msg.header.stamp.sec = stamp_sec
     return msg
+
+
+class SlowReads(Counter):
+    """A Counter whose every read waits a millisecond before it returns: an unguarded `counts[k] += 1` on two
+    threads then reads the same value twice and writes it back once, losing a count each time."""
+
+    def __getitem__(self, key):
+        value = super().__getitem__(key)
+        time.sleep(0.001)
+        return value
+
+
+def test_frames_counted_at_once_by_the_callback_and_the_worker_are_all_counted(in_domain):
+    """Before: the image callback and the worker thread both counted frames with `counts[k] += 1` and no lock,
+    so a frame skipped on one while the other skipped one could go uncounted on /diagnostics. Here the
+    callback receives frames that each make the one before stale (max_delay 0) while the worker skips frames
+    of its own; every frame must be counted."""
+    import rclpy
+
+    from vpr_technique_nodes.technique_node import TechniqueNode
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = TechniqueNode(context=context)
+        try:
+            node.counts = SlowReads()
+            node.values["max_delay"] = 0.0
+            frames = 100
+            callback = threading.Thread(target=lambda: [node.on_image(image_msg(i)) for i in range(frames)])
+            worker = threading.Thread(target=node.skip, args=([image_msg(i) for i in range(frames)],))
+            callback.start(), worker.start()
+            callback.join(), worker.join()
+            assert node.counts["received"] == frames
+            assert node.counts["skipped"] == (frames - 1) + frames  # the callback's stale frames, the worker's
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
 
 
 def test_bad_frames_are_skipped_with_one_warning_each_and_good_frames_still_get_ballots(graph, tmp_path):

@@ -36,7 +36,9 @@ from vpr_msgs_py.ros.managed_node import ManagedNode
 from vpr_msgs_py.ros.node_main import NodeStartError, run_node
 from vpr_msgs_py.stamps import stamp_to_ns
 from vpr_technique_nodes import registry
+from vpr_technique_nodes.cache import fit_cached
 from vpr_technique_nodes.frame_queue import FrameQueue
+from vpr_technique_nodes.reference import open_reference
 from vpr_technique_nodes.technique import DESCRIBE_CHUNK, Query, TechniqueError
 from vpr_technique_nodes.technique_interface import (COMPRESSED_IMAGE_TOPIC, IMAGE_TOPIC, RELIABLE_IMAGE_DEPTH,
                                                      help_epilog, technique_parameters)
@@ -63,8 +65,9 @@ class TechniqueNode(ManagedNode):
         self.subscription = self.publisher = self.diagnostics_publisher = self.diagnostics_timer = None
         self.queue: FrameQueue = FrameQueue()
         self.worker: threading.Thread | None = None
-        self.counts: Counter = Counter()
-        self.failures: Counter = Counter()
+        self.counts: Counter = Counter()  # frames by outcome (FRAME_COUNTS), changed by `count_frame` only
+        self.failures: Counter = Counter()  # failed frames by kind, changed by `count_frame` only
+        self._counting = threading.Lock()  # the subscription callback and the worker thread both count
         self._reported: Counter = Counter()
         self.compute: list[float] = []  # recent compute times (s), bounded
         super().__init__("technique", parameter_table, **kwargs)
@@ -82,9 +85,6 @@ class TechniqueNode(ManagedNode):
             if v["technique"] == "precomputed" and not v["reference"]:
                 self.reference_set = v["reference_set"] or "precomputed"
             else:
-                from vpr_technique_nodes.cache import fit_cached
-                from vpr_technique_nodes.reference import open_reference
-
                 refs = open_reference(v["reference"], v["reference_set"])
                 self.reference_set = refs.name
                 started = time.perf_counter()
@@ -136,15 +136,22 @@ class TechniqueNode(ManagedNode):
         self.technique, self.configured = None, False
 
     # --- frames ----------------------------------------------------------------------------------
+    def count_frame(self, outcome: str, failure: str = "") -> None:
+        """One more frame of `outcome` (FRAME_COUNTS) and, for a failed frame, of its kind `failure`."""
+        with self._counting:
+            self.counts[outcome] += 1
+            if failure:
+                self.failures[failure] += 1
+
     def on_image(self, msg: Any) -> None:
-        self.counts["received"] += 1
+        self.count_frame("received")
         self.queue.max_delay = self.values["max_delay"]
         self.skip(self.queue.put(msg, time.monotonic()))
 
     def skip(self, stale: list) -> None:
         """An abstention for each frame the technique is too far behind to answer in time."""
         for msg in stale:
-            self.counts["skipped"] += 1
+            self.count_frame("skipped")
             self.abstain(msg.header)
 
     def work(self) -> None:
@@ -175,18 +182,17 @@ class TechniqueNode(ManagedNode):
         seconds = time.perf_counter() - started
         self.compute = (self.compute + [seconds])[-1000:]
         if ranking.abstention:
-            self.counts["featureless"] += 1
+            self.count_frame("featureless")
             self.warn("featureless", f"{self.label}: a featureless frame ({ranking.abstention}): "
                       "abstaining on such frames")
         else:
-            self.counts["answered"] += 1
+            self.count_frame("answered")
         self.publish(Ballot(header=msg.header, technique=self.label, reference_set=self.reference_set,
                             ids=ranking.ids.tolist(), scores=ranking.scores.tolist(), compute_time=float(seconds),
                             reference_count=int(self.technique.reference_count)))
 
     def fail(self, header: Any, kind: str, text: str) -> None:
-        self.counts["failed"] += 1
-        self.failures[kind] += 1
+        self.count_frame("failed", kind)
         self.warn(kind, f"{text}; skipping such frames")
         self.abstain(header)
 
@@ -202,13 +208,14 @@ class TechniqueNode(ManagedNode):
             publisher.publish(ballot)
 
     def publish_diagnostics(self) -> None:
-        counts = Counter(self.counts)
+        with self._counting:
+            counts, failures = Counter(self.counts), sorted(self.failures.items())
         problems = [f"{counts[k] - self._reported[k]} frames {k}" for k in ("featureless", "skipped", "failed")
                     if counts[k] > self._reported[k]]
         self._reported = counts
         recent = sorted(self.compute)
         values = [(k, str(counts[k])) for k in FRAME_COUNTS]
-        values += [(f"failed_{kind}", str(n)) for kind, n in sorted(self.failures.items())]
+        values += [(f"failed_{kind}", str(n)) for kind, n in failures]
         values += [("compute_p50_ms", f"{recent[len(recent) // 2] * 1e3:.3f}" if recent else "n/a"),
                    ("compute_max_ms", f"{recent[-1] * 1e3:.3f}" if recent else "n/a"),
                    ("reference_set", self.reference_set),
