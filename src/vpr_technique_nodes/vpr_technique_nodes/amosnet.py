@@ -18,6 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import ClassVar
 
+import cv2
 import numpy as np
 
 from vpr_technique_nodes.caffe_input import mean_for_input, transformer_input
@@ -76,7 +77,6 @@ class AmosNet(CaffeTechnique):
     def nearest(self, descriptor: np.ndarray, k: int) -> Ranking:
         """The k best references of one query: OpenCV's batchDistance keeps the k smallest L1 distances in
         one SIMD pass over the map (equal distances: the lower id first among them)."""
-        import cv2
 
         k = min(k, self.reference_count)
         if k <= 0:

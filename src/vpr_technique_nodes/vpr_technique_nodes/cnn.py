@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
+import cv2
 import numpy as np
 
 from vpr_technique_nodes.technique import Technique, TechniqueError, l2_normalise
@@ -145,7 +146,6 @@ class CnnTechnique(Technique):
                 "mtime": Path(self.weights).stat().st_mtime_ns}
 
     def describe(self, images: Sequence[np.ndarray]) -> np.ndarray:
-        import cv2
         import torch
 
         out = []

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any, Sequence
 
+import cv2
 import numpy as np
 
 from vpr_technique_nodes.technique import Query, Ranking, Technique, TechniqueError, top_k, to_gray
@@ -44,7 +45,6 @@ def _cell_bins(height: int, width: int, cell: int, bins: int) -> np.ndarray:
 
 def regional_hog(gray: np.ndarray, cell: int = 16, bins: int = 8) -> np.ndarray:
     """(regions, 4 * bins) L2-normalised HOG of every 2 x 2-cell region of a 512 x 512 gray image."""
-    import cv2
 
     img = gray.astype(np.float64)
     gx = cv2.Sobel(img, cv2.CV_64F, 1, 0, ksize=5)
@@ -117,14 +117,12 @@ class CoHog(Technique):
         return {"cell": self.cell, "bins": self.bins}
 
     def describe(self, images: Sequence[np.ndarray]) -> np.ndarray:
-        import cv2
 
         rows = [regional_hog(cv2.resize(to_gray(img), (SIZE, SIZE)), self.cell, self.bins).ravel() for img in images]
         return np.asarray(rows, np.float32).reshape(len(rows), -1)
 
     def goodness(self, image: np.ndarray) -> np.ndarray:
         """(regions,) bool: the query regions whose mean local entropy / 8 reaches the threshold."""
-        import cv2
 
         gray = cv2.resize(to_gray(image), (SIZE, SIZE))
         small = cv2.resize(gray, (100, 100))

@@ -17,6 +17,7 @@ A frame is *featureless* when either gate says so; its ballot is then an abstent
 """
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 SMALL = (32, 24)  # (width, height) of the averaged grey image the contrast is measured on
@@ -26,7 +27,6 @@ MIN_CONTRAST = 3.0  # grey levels; the default of the technique node's `min_cont
 def contrast(image: np.ndarray) -> float:
     """Standard deviation (grey levels) of the image's grey version averaged to `SMALL` pixels (gray or
     BGR, uint8)."""
-    import cv2
 
     grey = image if image.ndim == 2 else image[:, :, 0] if image.shape[2] == 1 else \
         cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)

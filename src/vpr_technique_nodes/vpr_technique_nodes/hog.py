@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Sequence
 
+import cv2
 import numpy as np
 
 from vpr_technique_nodes.technique import Technique, l2_normalise, to_gray
@@ -28,7 +29,6 @@ class Hog(Technique):
     color: bool = True  # describe colour images in colour (as VPR-Bench); False: convert to gray first
 
     def __post_init__(self) -> None:
-        import cv2
 
         self.name = "hog"
         self.describe_threads = 2  # OpenCV's HOG releases the GIL: `fit` describes two chunks at once
@@ -45,7 +45,6 @@ class Hog(Technique):
         return to_gray(image)
 
     def describe(self, images: Sequence[np.ndarray]) -> np.ndarray:
-        import cv2
 
         rows = [self._hog.compute(cv2.resize(self._input(img), (self.size, self.size))).ravel() for img in images]
         return l2_normalise(np.asarray(rows, dtype=np.float32).reshape(len(rows), -1))

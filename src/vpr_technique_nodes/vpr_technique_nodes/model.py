@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
+import cv2
 import numpy as np
 import yaml
 
@@ -72,7 +73,6 @@ class Settings:
 def network_input(image: np.ndarray, settings: Settings) -> np.ndarray:
     """The (channels, H, W) float32 input of one uint8 image (h x w x 3 BGR, or h x w grey): steps 1-3 of the
     module docstring."""
-    import cv2
 
     x = image.astype(np.float32) / 255.0
     x = x[:, :, 0] if x.ndim == 3 and x.shape[2] == 1 else x

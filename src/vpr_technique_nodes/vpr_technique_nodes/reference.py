@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 from rosbags.rosbag2 import Reader
 
@@ -60,7 +61,6 @@ class LazyImages(Sequence):
         return self.bag is not None
 
     def _read(self, path: str | Path) -> np.ndarray:
-        import cv2
 
         image = cv2.imread(str(path), cv2.IMREAD_COLOR)
         if image is None:
@@ -171,7 +171,6 @@ def load_reference(source: str | Path, name: str = "") -> ReferenceSet:
     """The reference set of a map or dataset bag (its /vpr/reference/image messages, either layout of
     `vpr_msgs_py.dataset`) or of an image folder (its images in natural order, as `vpr-import folder`
     numbers them). Raises TechniqueError saying what is wrong."""
-    import cv2
 
     path = Path(source)
     if not str(source):

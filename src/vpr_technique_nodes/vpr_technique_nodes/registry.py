@@ -1,84 +1,43 @@
-"""Technique names -> constructors, and the parameters each accepts (what the node declares)."""
+"""Technique names -> constructors, and the parameters each accepts (what the node declares).
+
+Each constructor imports its technique's module when it is called, so that a node or the evaluator
+loads only the techniques it runs and their libraries (OpenCV, torch, onnxruntime, protobuf)."""
 from __future__ import annotations
 
+import importlib
 from typing import Any, Callable
 
 from vpr_msgs_py.parameters import Floats, Ints
 from vpr_technique_nodes.technique import Technique, TechniqueError
 
 
-def _hog(**p):
-    from vpr_technique_nodes.hog import Hog
-    return Hog(**p)
+def _lazy(module: str, name: str) -> Callable[..., Technique]:
+    """The constructor of the class `name` of `vpr_technique_nodes.<module>`, which imports that module when it is
+    first called."""
+    def construct(**params: Any) -> Technique:
+        return getattr(importlib.import_module(f"vpr_technique_nodes.{module}"), name)(**params)
 
-
-def _cohog(**p):
-    from vpr_technique_nodes.cohog import CoHog
-    return CoHog(**p)
-
-
-def _sad(**p):
-    from vpr_technique_nodes.sad import Sad
-    return Sad(**p)
-
-
-def _precomputed(**p):
-    from vpr_technique_nodes.precomputed import Precomputed
-    return Precomputed(**p)
-
-
-def _alexnet(**p):
-    from vpr_technique_nodes.cnn import AlexNet
-    return AlexNet(**p)
-
-
-def _netvlad(**p):
-    from vpr_technique_nodes.cnn import NetVlad
-    return NetVlad(**p)
-
-
-def _amosnet(**p):
-    from vpr_technique_nodes.amosnet import AmosNet
-    return AmosNet(**p)
-
-
-def _hybridnet(**p):
-    from vpr_technique_nodes.amosnet import HybridNet
-    return HybridNet(**p)
-
-
-def _calc(**p):
-    from vpr_technique_nodes.calc import Calc
-    return Calc(**p)
-
-
-def _regionvlad(**p):
-    from vpr_technique_nodes.regionvlad import RegionVlad
-    return RegionVlad(**p)
-
-
-def _model(**p):
-    from vpr_technique_nodes.model import Model
-    return Model(**p)
+    construct.__qualname__ = construct.__name__ = f"{module}.{name}"
+    return construct
 
 
 # name -> (constructor, {parameter: default}) ; the defaults are the published configurations
 TECHNIQUES: dict[str, tuple[Callable[..., Technique], dict[str, Any]]] = {
-    "hog": (_hog, {"size": 512, "block": 16, "stride": 8, "cell": 16, "bins": 9, "color": True, "dims": -1,
-                   "rerank": 0}),  # dims -1: compact above technique.COMPACT_FROM references
-    "cohog": (_cohog, {"cell": 16, "bins": 8, "entropy_threshold": 0.4, "candidates": -1}),  # 0: all; -1: auto
-    "sad": (_sad, {"width": 32, "height": 24, "patch": 8}),
-    "precomputed": (_precomputed, {"matrix_path": "", "label": "precomputed", "cycle": False}),
-    "alexnet": (_alexnet, {"weights": "", "device": "cpu", "width": 1}),
-    "netvlad": (_netvlad, {"weights": "", "device": "cpu", "width": 1, "clusters": 64}),
+    "hog": (_lazy("hog", "Hog"), {"size": 512, "block": 16, "stride": 8, "cell": 16, "bins": 9, "color": True, "dims": -1,
+                                   "rerank": 0}),  # dims -1: compact above technique.COMPACT_FROM references
+    "cohog": (_lazy("cohog", "CoHog"), {"cell": 16, "bins": 8, "entropy_threshold": 0.4, "candidates": -1}),  # 0: all; -1: auto
+    "sad": (_lazy("sad", "Sad"), {"width": 32, "height": 24, "patch": 8}),
+    "precomputed": (_lazy("precomputed", "Precomputed"), {"matrix_path": "", "label": "precomputed", "cycle": False}),
+    "alexnet": (_lazy("cnn", "AlexNet"), {"weights": "", "device": "cpu", "width": 1}),
+    "netvlad": (_lazy("cnn", "NetVlad"), {"weights": "", "device": "cpu", "width": 1, "clusters": 64}),
     # VPR-Bench's Caffe techniques, from files `vpr-weights convert` writes
-    "amosnet": (_amosnet, {"weights": "", "device": "cpu", "width": 1}),
-    "hybridnet": (_hybridnet, {"weights": "", "device": "cpu", "width": 1}),
-    "calc": (_calc, {"weights": "", "device": "cpu", "width": 1}),
-    "regionvlad": (_regionvlad, {"weights": "", "vocabulary": "", "device": "cpu", "width": 1, "regions": 400, "words": 256}),
+    "amosnet": (_lazy("amosnet", "AmosNet"), {"weights": "", "device": "cpu", "width": 1}),
+    "hybridnet": (_lazy("amosnet", "HybridNet"), {"weights": "", "device": "cpu", "width": 1}),
+    "calc": (_lazy("calc", "Calc"), {"weights": "", "device": "cpu", "width": 1}),
+    "regionvlad": (_lazy("regionvlad", "RegionVlad"), {"weights": "", "vocabulary": "", "device": "cpu", "width": 1, "regions": 400, "words": 256}),
     # any TorchScript or ONNX global-descriptor network; "", [] and 0: not set (the sidecar's, else the default)
-    "model": (_model, {"model": "", "input_size": Ints(), "resize": "", "mean": Floats(), "std": Floats(), "colour": "",
-                       "normalise": True, "batch": 0, "device": "cpu", "dims": 0, "rerank": 0}),  # dims 0: a network's
+    "model": (_lazy("model", "Model"), {"model": "", "input_size": Ints(), "resize": "", "mean": Floats(), "std": Floats(), "colour": "",
+                                       "normalise": True, "batch": 0, "device": "cpu", "dims": 0, "rerank": 0}),  # dims 0: a network's
     # descriptor as it is (learnt compact already); dims:=N projects a long one, as for hog
 }
 

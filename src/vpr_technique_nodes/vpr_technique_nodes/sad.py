@@ -12,6 +12,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
+import cv2
 import numpy as np
 
 from vpr_technique_nodes.technique import Ranking, Technique, TechniqueError, to_gray
@@ -37,7 +38,6 @@ class Sad(Technique):
         return {"width": self.width, "height": self.height, "patch": self.patch}
 
     def describe(self, images: Sequence[np.ndarray]) -> np.ndarray:
-        import cv2
 
         tiny = np.stack([cv2.resize(to_gray(img), (self.width, self.height), interpolation=cv2.INTER_AREA)
                          for img in images]).astype(np.float32) if len(images) else np.zeros((0, self.height, self.width), np.float32)
@@ -51,7 +51,6 @@ class Sad(Technique):
     def nearest(self, descriptor: np.ndarray, k: int) -> Ranking:
         """The k nearest references in L1 distance: OpenCV's batchDistance keeps the k best in one
         SIMD pass, over `threads` slices of a large map at once; equal distances: the lower id first."""
-        import cv2
 
         k = min(k, self.reference_count)
         if k <= 0:

@@ -19,6 +19,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
+import cv2
 import numpy as np
 
 from vpr_technique_nodes import compact
@@ -307,7 +308,6 @@ def l2_normalise(x: np.ndarray) -> np.ndarray:
 
 def to_gray(image: np.ndarray) -> np.ndarray:
     """uint8 gray image from gray or BGR input (as cv2.imread(path, 0) gives)."""
-    import cv2
 
     if image.ndim == 2:
         return image
