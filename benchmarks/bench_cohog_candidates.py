@@ -27,11 +27,11 @@ NORDLAND = ROOT.parent / "shared" / "data" / "nordland"
 def corridor() -> tuple[list, list, list[set[int]]]:
     from vpr_msgs_py.dataset_bags import read_query_frames
     from vpr_technique_nodes.reference import load_reference
-    from vpr_voter.evaluation.ballots import read_truth
+    from vpr_voter.evaluation.inputs import read_bag
 
     bag = ROOT / "bags" / "corridor"
     frames = read_query_frames(bag)
-    truth = read_truth(bag)
+    truth = read_bag(bag).truth
     return load_reference(bag).images, [f.image for f in frames], [truth[f.stamp_ns] for f in frames]
 
 

@@ -42,8 +42,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_sequence import NORDLAND, nordland_similarities, top_ballots  # noqa: E402
 
-from vpr_voter.stages.calibration import FEATURES, batch_evidence, fit_calibration, reliability  # noqa: E402
+from vpr_voter.evaluation.calibrate import fit_calibration  # noqa: E402
 from vpr_voter.evaluation.metrics import correct_matches  # noqa: E402
+from vpr_voter.evaluation.reliability import reliability  # noqa: E402
+from vpr_voter.stages.calibration import FEATURES, batch_evidence  # noqa: E402
 from vpr_voter.stages.sequence import SequenceSettings, sequence_batch  # noqa: E402
 from vpr_voter.voting.vote import vote_batch  # noqa: E402
 

@@ -35,10 +35,12 @@ from pathlib import Path
 import numpy as np
 
 from vpr_msgs_py.dataset_bags import read_query_poses, read_reference_poses
-from vpr_voter.stages.calibration import batch_evidence, fit_calibration
-from vpr_voter.evaluation.ballots import compute_ballots
+from vpr_voter.evaluation.calibrate import fit_calibration
+from vpr_voter.evaluation.compute import compute_ballots
+from vpr_voter.evaluation.inputs import read_bag
 from vpr_voter.evaluation.localisation import PosedRun, fit_position_scale, pose_table
 from vpr_voter.importers.folder import import_folder
+from vpr_voter.stages.calibration import batch_evidence
 from vpr_voter.stages.pose_estimate import estimate_pose, place_spacing
 from vpr_voter.voting.vote import vote_batch
 
@@ -60,7 +62,7 @@ class DataSet:
 
 
 def load(name: str, queries: Path, map_bag: Path) -> DataSet:
-    table = compute_ballots(queries, ["hog", "sad"], 10, progress=False, reference=map_bag)
+    table = compute_ballots(read_bag(queries), ["hog", "sad"], 10, progress=False, reference=read_bag(map_bag))
     poses = read_query_poses(queries)
     truth = np.array([poses[int(stamp)][:2] for stamp in table.stamps])
     places = read_reference_poses(map_bag)

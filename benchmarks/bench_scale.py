@@ -47,10 +47,10 @@ def real_frames(dataset: str) -> tuple[list, list, list[set[int]]]:
     if dataset == "corridor":
         from vpr_msgs_py.dataset_bags import read_query_frames
         from vpr_technique_nodes.reference import load_reference
-        from vpr_voter.evaluation.ballots import read_truth
+        from vpr_voter.evaluation.inputs import read_bag
 
         bag = REPO / "bags" / "corridor"
-        frames, truth = read_query_frames(bag), read_truth(bag)
+        frames, truth = read_query_frames(bag), read_bag(bag).truth
         return load_reference(bag).images, [f.image for f in frames], [set(truth[f.stamp_ns]) for f in frames]
     from vpr_msgs_py.numeric_pickle import load_npy
 

@@ -50,12 +50,15 @@ from typing import Sequence
 import numpy as np
 
 from vpr_msgs_py.numeric_pickle import load_npy
-from vpr_voter.stages.calibration import batch_evidence, fit_calibration, reliability, split_frames
 from vpr_voter.evaluation.ballots import load_ballot_bags
+from vpr_voter.evaluation.calibrate import fit_calibration
 from vpr_voter.evaluation.metrics import correct_matches, oracle_bound
-from vpr_voter.voting.rules import PAPER_RULES
+from vpr_voter.evaluation.reliability import reliability
 from vpr_voter.evaluation.selection import select_ensemble
+from vpr_voter.evaluation.splits import split_frames
+from vpr_voter.stages.calibration import batch_evidence
 from vpr_voter.stages.sequence import SequenceSettings, SequenceStage, observations, sequence_batch
+from vpr_voter.voting.rules import PAPER_RULES
 from vpr_voter.voting.vote import vote_batch, warm_up
 
 REPO = Path(__file__).resolve().parent.parent

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from conftest import REPO
+from helpers.bag_reads import count_bag_reads, once
 from vpr_msgs_py.bags import read_messages
 from vpr_msgs_py.dataset import BALLOT_TOPIC, GROUND_TRUTH_TOPIC
 from vpr_voter.evaluation import ballots_cli
@@ -107,6 +108,14 @@ def test_an_existing_output_is_refused_before_computing(tmp_path, capsys, monkey
     monkeypatch.setattr(compute, "run_techniques", lambda *a, **k: pytest.fail("computed before refusing"))
     assert ballots_main([str(DATASET), str(tmp_path / "out"), "--techniques", "sad", "--quiet"]) == 2
     assert "exists already" in capsys.readouterr().err
+
+
+def test_the_query_bag_and_the_map_are_each_read_once(tmp_path, monkeypatch):
+    reads = count_bag_reads(monkeypatch)
+    assert ballots_main([str(REPO / "bags" / "campus" / "queries"), str(tmp_path / "out"), "--map",
+                         str(REPO / "bags" / "campus" / "map"), "--techniques", "hog", "--top-k", "5", "--quiet",
+                         "--cache-dir", "none"]) == 0
+    assert reads == once("queries", "map")
 
 
 def test_a_bag_without_images_or_map_is_refused(tmp_path, capsys):

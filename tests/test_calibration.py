@@ -8,9 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vpr_voter.stages.calibration import (FEATURES, Calibration, CalibrationError, batch_evidence, fit_calibration,
-                                   frame_evidence, load_calibration, recall_at_precision, reliability, split_frames,
-                                   write_calibrations)
+from vpr_voter.evaluation.calibrate import fit_calibration
+from vpr_voter.evaluation.reliability import recall_at_precision, reliability
+from vpr_voter.evaluation.splits import SplitError, split_frames
+from vpr_voter.stages.calibration import (FEATURES, Calibration, CalibrationError, batch_evidence, frame_evidence,
+                                          load_calibration, write_calibrations)
 from vpr_voter.stages.sequence import SequenceSettings, SequenceStage, sequence_batch
 from vpr_voter.voting.vote import vote, vote_batch
 
@@ -168,7 +170,7 @@ def test_reliability_measures_by_hand():
 def test_splits():
     assert [a.tolist() for a in split_frames(5, "blocks")] == [[0, 1, 2], [3, 4]]
     assert [a.tolist() for a in split_frames(5, "interleaved")] == [[0, 2, 4], [1, 3]]
-    with pytest.raises(CalibrationError, match="blocks or interleaved"):
+    with pytest.raises(SplitError, match="blocks or interleaved"):
         split_frames(5, "random")
 
 

@@ -9,8 +9,11 @@ import numpy as np
 import pytest
 
 from conftest import CORRIDOR, PRECOMPUTED, REPO, require_shared
+from helpers.bag_reads import count_bag_reads, once
 from helpers.ballot_bags import write_ballots
+from vpr_voter.evaluation.ballots import load_ballot_bags
 from vpr_voter.evaluation.cli import main as evaluate_main
+from vpr_voter.evaluation.splits import split_frames
 from vpr_voter.voting.weights import parse_weights
 
 BALLOTS = REPO / "bags" / "corridor_ballots"
@@ -102,6 +105,23 @@ def test_calibration_learns_on_one_half_and_measures_on_the_other(tmp_path):
     assert {row["rule"] for row in calibration["held_out"]} == set(report["rules"])
 
 
+@pytest.mark.parametrize("split", ["blocks", "interleaved"])
+def test_calibrate_learns_its_weights_on_the_split_its_probabilities_use(tmp_path, split):
+    report = run(tmp_path, BALLOTS, "--top-k", "5", "--calibrate", "--split", split)
+    table = load_ballot_bags([BALLOTS], 5)
+    learn, _ = split_frames(len(table.stamps), split)
+    learn = learn[table.on_map[learn]]
+    accuracy = np.array([[table.ids[f, n, 0] in table.truth[f] for n in range(len(table.techniques))]
+                         for f in learn]).mean(axis=0)  # each technique's top-1 accuracy, by hand
+    expected = dict(zip(table.techniques, accuracy / accuracy.mean()))
+    assert report["calibration"]["weights"] == pytest.approx(expected, abs=1e-6)
+    probabilities = report["probability_calibration"]
+    assert (report["calibration"]["learned_on"], report["calibration"]["measured_on"]) == \
+           (probabilities["learned_on"], probabilities["measured_on"])
+    assert (tmp_path / "report" / "weights.yaml").read_text().startswith(
+        f"# vpr-evaluate --calibrate: top-1 accuracy on {probabilities['learned_on']}, mean 1")
+
+
 def test_a_bag_without_ground_truth_gives_a_report_that_says_so(tmp_path, capsys):
     write_ballots(tmp_path / "plain", 4, truth=False)
     report = run(tmp_path, tmp_path / "plain")
@@ -151,3 +171,21 @@ def test_images_run_in_process_through_techniques(tmp_path):
     entry = report["by_k"]["5"]
     assert set(entry["techniques"]) == {"sad", "hog"}
     assert entry["techniques"]["hog"]["accuracy"] > 0.4
+
+
+@pytest.mark.parametrize("case", ["query bag and map", "ballots and dataset bag", "several datasets"])
+def test_each_bag_is_opened_and_read_once(tmp_path, monkeypatch, case):
+    write_ballots(tmp_path / "toy", 4)
+    args, named = {
+        "query bag and map": (["queries", "--map", "map", "--techniques", "hog"], ["queries", "map"]),
+        "ballots and dataset bag": (["corridor_ballots", "corridor", "--techniques", "HOG,hog"],
+                                    ["corridor_ballots", "corridor"]),
+        "several datasets": (["corridor_ballots", "toy", "--top-k", "2"], ["corridor_ballots", "toy"]),
+    }[case]
+    where = {"queries": REPO / "bags" / "campus" / "queries", "map": REPO / "bags" / "campus" / "map",
+             "corridor": REPO / "bags" / "corridor", "corridor_ballots": BALLOTS, "toy": tmp_path / "toy"}
+    argv = [str(where.get(a, a)) for a in args]
+    reads = count_bag_reads(monkeypatch)
+    assert evaluate_main([*argv, "--out", str(tmp_path / "report"), "--quiet", "--cache-dir", "none"]) == 0
+    assert reads == once(*named)
+

@@ -33,11 +33,11 @@ def no_staging_left(parent: Path) -> bool:
 
 @pytest.fixture
 def not_computed(monkeypatch):
-    """Fails the test if the evaluator starts loading ballots (a refusal must come first)."""
+    """Fails the test if the evaluator starts reading the bags (a refusal must come first)."""
     def refuse(*args, **kwargs):
-        raise AssertionError("the evaluator loaded ballots before refusing the output folder")
+        raise AssertionError("the evaluator read the bags before refusing the output folder")
 
-    monkeypatch.setattr(cli, "load", refuse)
+    monkeypatch.setattr(cli, "read_inputs", refuse)
 
 
 def test_out_dot_in_the_folder_of_the_input_bag_is_refused_and_deletes_nothing(tmp_path, monkeypatch, capsys):

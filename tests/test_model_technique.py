@@ -368,7 +368,7 @@ def test_a_models_descriptors_feed_the_compact_path_of_every_dot_product_techniq
 
 
 def test_vpr_evaluate_param_takes_comma_separated_lists():
-    from vpr_voter.evaluation.ballots import EvaluationError
+    from vpr_voter.evaluation.errors import EvaluationError
     from vpr_voter.evaluation.compute import parse_params
 
     params = parse_params(["model.model=m.onnx", "model.input_size=224,224", "model.mean=0.5,0.5,0.5",

@@ -11,7 +11,7 @@ import pytest
 from conftest import REPO, SHARED, require_shared
 from helpers.ballot_bags import write_ballots
 from vpr_voter.evaluation.across import ranks
-from vpr_voter.evaluation.ballots import EvaluationError
+from vpr_voter.evaluation.errors import EvaluationError
 from vpr_voter.evaluation.cli import main as evaluate_main
 from vpr_voter.evaluation.datasets import BagContents, group
 

@@ -244,7 +244,7 @@ def test_the_written_parameters_decide_live_as_the_search_measured(tmp_path, tie
     chosen configuration did in the search (its K read from ballot_depth, its voters, its weights, its
     tie-break chain)."""
     from vpr_msgs_py import BallotData
-    from vpr_voter.stages.calibration import split_frames
+    from vpr_voter.evaluation.splits import split_frames
     from vpr_voter.evaluation.ballots import load_ballot_bags
     from vpr_voter.node.synchroniser import SyncConfig
     from vpr_voter.node.core import VoterCore, voting_settings

@@ -11,17 +11,16 @@ per dataset: the rules' accuracies, the best technique's and the oracle's).
 from __future__ import annotations
 
 import argparse
-import contextlib
-import io
 import json
-import shutil
 import sys
-from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable
 
-from vpr_voter.evaluation.ballots import EvaluationError
+from vpr_msgs_py.markdown import pipe_table
 from vpr_voter.evaluation.datasets import Dataset
-from vpr_voter.evaluation.output import cannot_write, check_output, commit, new_staging
+from vpr_voter.evaluation.errors import EvaluationError
+from vpr_voter.evaluation.figures import caption, datasets_figure, plotted_rules, save
+from vpr_voter.evaluation.html import write_html
+from vpr_voter.evaluation.output import check_output, staged
 
 DIGITS = 6
 
@@ -38,8 +37,6 @@ def ranks(correct: dict[str, int]) -> dict[str, float]:
 
 def summarise(reports: dict[str, dict[str, Any]], plotted: int = 5) -> dict[str, Any]:
     """The cross-dataset summary of the datasets' report.json contents ({name: report})."""
-    from vpr_voter.evaluation.figures import plotted_rules
-
     names = list(reports)
     common = [k for k in next(iter(reports.values()))["by_k"] if all(k in r["by_k"] for r in reports.values())]
     summary: dict[str, Any] = {"datasets": names, "by_k": {},
@@ -75,8 +72,6 @@ def summarise(reports: dict[str, dict[str, Any]], plotted: int = 5) -> dict[str,
 
 
 def markdown(summary: dict[str, Any], figures: list[str]) -> str:
-    from vpr_voter.evaluation.figures import caption
-
     names = summary["datasets"]
     lines = [f"# VPR ensemble evaluation across {len(names)} datasets", "",
              "Each dataset's full report is in its folder: " + ", ".join(
@@ -97,68 +92,37 @@ def markdown(summary: dict[str, Any], figures: list[str]) -> str:
             per = "; ".join(f"{d}: {', '.join(r for r in entry['ranking'] if d in entry['best_on'][r])}" for d in names)
             lines += [f"**No single rule is best on every dataset** (best on {per}). Best mean rank: "
                       f"{entry['ranking'][0]} ({entry['mean_rank'][entry['ranking'][0]]:.2f}).", ""]
-        lines += ["| rule | " + " | ".join(f"rank on {d} (accuracy)" for d in names) + " | mean rank | best on |",
-                  "| --- |" + " ---: |" * (len(names) + 1) + " --- |"]
+        rows = []
         for rule in entry["ranking"]:
-            cells = [f"{entry['ranks'][rule][d]:g} ({entry['accuracy'][rule][d]:.3f})" if d in entry["ranks"][rule]
+            ranks = [f"{entry['ranks'][rule][d]:g} ({entry['accuracy'][rule][d]:.3f})" if d in entry["ranks"][rule]
                      else "not computed" for d in names]
-            lines.append(f"| {rule} | " + " | ".join(cells) + f" | {entry['mean_rank'][rule]:.2f} | "
-                         f"{', '.join(entry['best_on'][rule]) or '-'} |")
-        lines.append("| best single technique | " + " | ".join(
-            f"{' = '.join(entry['best_technique'][d]['names'])} ({entry['best_technique'][d]['accuracy']:.3f})"
-            for d in names) + " | | |")
-        lines.append("| oracle bound | " + " | ".join(f"{entry['oracle'][d]:.3f}" for d in names) + " | | |")
+            rows.append([rule, *ranks, f"{entry['mean_rank'][rule]:.2f}", ", ".join(entry["best_on"][rule]) or "-"])
+        best = [f"{' = '.join(entry['best_technique'][d]['names'])} ({entry['best_technique'][d]['accuracy']:.3f})"
+                for d in names]
+        rows += [["best single technique", *best, None, None],
+                 ["oracle bound", *(f"{entry['oracle'][d]:.3f}" for d in names), None, None]]
+        lines += pipe_table(["rule", *(f"rank on {d} (accuracy)" for d in names), "mean rank", "best on"], rows,
+                            "l" + "r" * (len(names) + 1) + "l")
         lines += [""] + [f"![{caption(name)}]({name})" for name in figures
                          if name == f"datasets_k{k}.png"] + [""]
     return "\n".join(lines) + "\n"
 
 
-def forwarded_argv(parser: argparse.ArgumentParser, args: argparse.Namespace, bags: Sequence[Path], out: Path) -> list[str]:
-    """The command line of one dataset's run: `bags`, `--out out`, and every other option as given."""
-    argv = [str(b) for b in bags]
-    for action in parser._actions:
-        if not action.option_strings or action.dest in ("help", "out"):
-            continue
-        value = getattr(args, action.dest, action.default)
-        if value == action.default:
-            continue
-        flag = action.option_strings[-1] if action.option_strings[-1].startswith("--") else action.option_strings[0]
-        if isinstance(action, argparse._StoreTrueAction):
-            argv.append(flag)
-        elif isinstance(action, argparse._StoreFalseAction):
-            argv.append(flag)
-        elif isinstance(action, argparse._AppendAction):
-            for item in value:
-                argv += [flag, str(item)]
-        else:
-            argv += [flag, str(value)]
-    return argv + ["--out", str(out)]
-
-
-def evaluate_several(parser: argparse.ArgumentParser, args: argparse.Namespace, datasets: list[Dataset],
-                     run: Callable[[list[str]], int]) -> int:
-    """Each dataset through `run` (vpr-evaluate's main) into a staging folder, then the summary; the
-    whole folder appears at --out when complete (see `output`). Returns the exit status."""
-    from vpr_voter.evaluation.figures import datasets_figure, save
-    from vpr_voter.evaluation.html import write_html
-
+def evaluate_several(args: argparse.Namespace, datasets: list[Dataset],
+                     run: Callable[[argparse.Namespace, Dataset], object]) -> None:
+    """Each dataset through `run` (vpr-evaluate's evaluation of one dataset, given `args` with that
+    dataset's bags and, as --out, its folder in a staging folder), then the summary; the whole folder
+    appears at --out when complete (see `output`); an error or Ctrl-C leaves nothing."""
     if getattr(args, "weights_out", None) is not None:
         raise EvaluationError("--weights-out names one file, but the bags hold several datasets: leave it out, and "
                               "each dataset's report holds its own weights.yaml")
     out = check_output(args.out)
-    staging: Path | None = None
-    try:
-        staging = new_staging(out)
+    with staged(out) as staging:
         reports = {}
         for dataset in datasets:
             print(f"vpr-evaluate: dataset {dataset.name} ({dataset.reference_set or 'no reference set'}): "
                   f"{', '.join(map(str, dataset.bags))}", file=sys.stderr)
-            said = io.StringIO()
-            with contextlib.redirect_stdout(said):
-                status = run(forwarded_argv(parser, args, dataset.bags, staging / dataset.name))
-            if status:
-                shutil.rmtree(staging, ignore_errors=True)
-                return status
+            run(argparse.Namespace(**{**vars(args), "bags": dataset.bags, "out": staging / dataset.name}), dataset)
             reports[dataset.name] = json.loads((staging / dataset.name / "report.json").read_text())
         summary = summarise(reports)
         figures = []
@@ -171,13 +135,5 @@ def evaluate_several(parser: argparse.ArgumentParser, args: argparse.Namespace, 
             text += f"\n**{summary['note']}.**\n"
         (staging / "summary.md").write_text(text)
         write_html(staging, [d.name for d in datasets])
-        commit(staging, out)
-    except BaseException as error:
-        if staging is not None:
-            shutil.rmtree(staging, ignore_errors=True)
-        if isinstance(error, OSError):
-            raise cannot_write(f"the report {out}", error) from error
-        raise
     print(f"vpr-evaluate: {len(datasets)} datasets; report written to {out}/ (summary.md, report.html, report.json, "
           f"and each dataset's report in {', '.join(d.name + '/' for d in datasets)})")
-    return 0

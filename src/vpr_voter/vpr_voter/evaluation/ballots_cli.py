@@ -19,37 +19,33 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from vpr_msgs_py.bags import BagError, BagWriter, read_messages
-from vpr_msgs_py.dataset import BALLOT_TOPIC, GROUND_TRUTH_TOPIC, QUERY_COMPRESSED_TOPIC, QUERY_TOPIC
+from vpr_msgs_py.ballot import BallotData
+from vpr_msgs_py.bags import BagError, BagWriter, is_bag
+from vpr_msgs_py.convert import ballot_to_bag
+from vpr_msgs_py.dataset import BALLOT_TOPIC, GROUND_TRUTH_TOPIC
 from vpr_msgs_py.stamps import stamp_to_ns
-from vpr_voter.evaluation.ballots import BallotTable, EvaluationError, compute_ballots
-from vpr_voter.evaluation.compute import check_techniques, parse_params
+from vpr_voter.evaluation.ballots import BallotTable
+from vpr_voter.evaluation.compute import check_techniques, compute_ballots, parse_params
+from vpr_voter.evaluation.errors import EvaluationError
+from vpr_voter.evaluation.inputs import BagInput, read_bag
+from vpr_voter.importers import messages
 from vpr_voter.importers.errors import DatasetImportError
 from vpr_voter.importers.output import check_new_output, staged_bag
 
 DEFAULT_K = 20
 
 
-def frame_ids_and_indices(bag: Path) -> tuple[dict[int, str], dict[int, int]]:
-    """Per query stamp, its image's frame id and its ground truth's query index (no image decoded)."""
+def frame_ids(bag: BagInput) -> dict[int, str]:
+    """Per query stamp, its (first) image's frame id (no image decoded)."""
     frames: dict[int, str] = {}
-    indices: dict[int, int] = {}
-    for topic, _, msg in read_messages(bag, [QUERY_TOPIC, QUERY_COMPRESSED_TOPIC, GROUND_TRUTH_TOPIC]):
-        stamp = stamp_to_ns(msg.header.stamp)
-        if topic == GROUND_TRUTH_TOPIC:
-            indices[stamp] = int(msg.query_index)
-        else:
-            frames.setdefault(stamp, msg.header.frame_id)
-    return frames, indices
+    for _, _, msg in bag.images:
+        frames.setdefault(stamp_to_ns(msg.header.stamp), msg.header.frame_id)
+    return frames
 
 
 def write_ballots_bag(out: Path, table: BallotTable, frame_ids: dict[int, str], indices: dict[int, int],
                       seconds: dict[str, float]) -> None:
     """The table's ballots, frame by frame (each technique's, then the ground truth), atomically."""
-    from vpr_msgs_py.ballot import BallotData
-    from vpr_msgs_py.convert import ballot_to_bag
-    from vpr_voter.importers import messages
-
     with staged_bag(out) as target, BagWriter(target) as bag:
         for f, stamp in enumerate(int(s) for s in table.stamps):
             for n, technique in enumerate(table.techniques):
@@ -91,12 +87,13 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         if path is not None and not path.exists():
             raise EvaluationError(f"{what} {path} does not exist")
     check_new_output(args.out)
+    source = read_bag(args.bag)
+    reference = None if args.map is None else read_bag(args.map) if is_bag(args.map) else args.map  # or an image folder
     seconds: dict[str, float] = {}
-    table = compute_ballots(args.bag, techniques, args.top_k, progress=not args.quiet, strict=True, reference=args.map,
+    table = compute_ballots(source, techniques, args.top_k, progress=not args.quiet, strict=True, reference=reference,
                             params=params, cache_dir={"": None, "none": ""}.get(args.cache_dir, args.cache_dir),
                             timings=seconds)
-    frame_ids, indices = frame_ids_and_indices(args.bag)
-    write_ballots_bag(args.out, table, frame_ids, indices, seconds)
+    write_ballots_bag(args.out, table, frame_ids(source), source.query_indices, seconds)
     return {"queries": len(table.stamps), "techniques": table.techniques, "k": table.k, "seconds": seconds,
             "reference_set": table.reference_set}
 

@@ -7,20 +7,22 @@ one dataset (their techniques are combined), or a dataset bag whose images the n
 run on beside ballots bags of the same queries. Bags naming different reference sets are different
 datasets; so are bags of one map with disjoint frames (two query runs against the same map). Bags
 of one reference set whose frames partly overlap are refused: nothing says which frames count.
+The bags come read (`inputs.BagInput`); `load` gives one dataset's ballot table.
 """
 from __future__ import annotations
 
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Sequence
 
 import numpy as np
 
-from vpr_msgs_py.bags import BagError, read_messages, topics_of
-from vpr_msgs_py.dataset import BALLOT_TOPIC, QUERY_COMPRESSED_TOPIC, QUERY_TOPIC, REFERENCE_TOPIC
 from vpr_msgs_py.stamps import stamp_to_ns
-from vpr_voter.evaluation.ballots import BallotTable, EvaluationError, Reads
+from vpr_voter.evaluation.ballots import BallotTable, ballot_table
+from vpr_voter.evaluation.compute import compute_ballots
+from vpr_voter.evaluation.errors import EvaluationError
+from vpr_voter.evaluation.inputs import BagInput
 
 
 @dataclass(frozen=True)
@@ -43,28 +45,15 @@ class Dataset:
     bags: list[Path] = field(default_factory=list)
 
 
-def _first_reference_set(bag: Path, short_reads: Reads = None) -> str:
-    for _, _, msg in read_messages(bag, [REFERENCE_TOPIC], short_reads):
-        return str(msg.reference_set)
-    return ""
-
-
-def scan(bag: Path, map_bag: Path | None = None, short_reads: Reads = None) -> BagContents:
+def scan(bag: BagInput, map_bag: BagInput | None = None) -> BagContents:
     """The ballots or query frames of `bag` and the reference set they are of (no image is decoded)."""
-    topics = topics_of(bag)
-    if BALLOT_TOPIC in topics:
-        stamps, sets = set(), set()
-        for _, _, msg in read_messages(bag, [BALLOT_TOPIC], short_reads):
-            stamps.add(stamp_to_ns(msg.header.stamp))
-            sets.add(str(msg.reference_set))
-        return BagContents(bag, True, False, ",".join(sorted(sets)), frozenset(stamps))
-    image_topics = [t for t in (QUERY_TOPIC, QUERY_COMPRESSED_TOPIC) if t in topics]
-    stamps = ({stamp_to_ns(msg.header.stamp) for _, _, msg in read_messages(bag, image_topics, short_reads)}
-              if image_topics else set())
-    reference_set = _first_reference_set(bag, short_reads) if REFERENCE_TOPIC in topics else ""
-    if not reference_set and map_bag is not None:
-        reference_set = _first_reference_set(map_bag, short_reads)
-    return BagContents(bag, False, bool(image_topics), reference_set, frozenset(stamps))
+    if bag.has_ballots:
+        stamps = {stamp_to_ns(msg.header.stamp) for msg in bag.ballots}
+        sets = {str(msg.reference_set) for msg in bag.ballots}
+        return BagContents(bag.path, True, False, ",".join(sorted(sets)), frozenset(stamps))
+    reference_set = bag.first_reference_set() or (map_bag.first_reference_set() if map_bag is not None else "")
+    return BagContents(bag.path, False, bag.has_images, reference_set,
+                       frozenset(stamp_to_ns(msg.header.stamp) for _, _, msg in bag.images))
 
 
 def _describe(contents: BagContents) -> str:
@@ -110,16 +99,11 @@ def _name(datasets: list[Dataset]) -> None:
         d.name = name
 
 
-def plan(bags: list[Path], map_bag: Path | None = None, short_reads: Reads = None) -> list[Dataset] | None:
-    """The datasets of `bags` when there are several; None when they form one dataset (or a bag cannot
-    be read, which the single-dataset path then reports as it always does)."""
+def plan(bags: Sequence[BagInput], map_bag: BagInput | None = None) -> list[Dataset] | None:
+    """The datasets of `bags` when there are several; None when they form one dataset."""
     if len(bags) < 2:
         return None
-    try:
-        contents = [scan(b, map_bag, short_reads) for b in bags]
-    except (BagError, OSError):
-        return None
-    datasets = group(contents)
+    datasets = group([scan(b, map_bag) for b in bags])
     return datasets if len(datasets) > 1 else None
 
 
@@ -159,10 +143,26 @@ def merge(ballots: BallotTable, computed: BallotTable, order: list[str]) -> Ball
                        ballots.damaged_images + computed.damaged_images, labelled)
 
 
-def load_mixed(ballots: BallotTable, image_bag: Path, techniques: list[str], compute: Any) -> BallotTable:
-    """The named techniques of one dataset: those in the ballots bags from there, the others computed
-    on `image_bag`'s images by `compute(bag, names)` (a BallotTable)."""
-    missing = [t for t in techniques if t not in ballots.techniques]
-    if not missing:
-        return ballots.select(techniques)
-    return merge(ballots.select([t for t in techniques if t in ballots.techniques]), compute(image_bag, missing), techniques)
+def load(bags: Sequence[BagInput], techniques: list[str], k_max: int, progress: bool, strict: bool = True,
+         reference: BagInput | None = None, params: dict[str, dict] | None = None,
+         cache_dir: str | Path | None = None, depth: int = 0) -> BallotTable:
+    """One dataset's ballots: those of its ballots bags (`ballots.ballot_table`), or those of `techniques`
+    run on its dataset or query bag against its own map or `reference`, a map bag (`compute.compute_ballots`);
+    with both, the named techniques the ballots lack are run on the first dataset bag and merged in
+    (`merge`). `depth`: ids kept beyond K (see `ballots`)."""
+    with_ballots = [b for b in bags if b.has_ballots]
+    with_images = [b for b in bags if not b.has_ballots]
+    if not with_ballots:
+        if not techniques:
+            raise EvaluationError(f"{bags[0].path} holds no ballots: name image techniques to run with --techniques "
+                                  "(hog,sad,...)")
+        return compute_ballots(bags[0], techniques, k_max, progress, strict, reference, params, cache_dir, depth=depth)
+    table = ballot_table(with_ballots, k_max, strict, depth)
+    if not techniques:
+        return table
+    missing = [t for t in techniques if t not in table.techniques]
+    if not with_images or not missing:
+        return table.select(techniques)
+    computed = compute_ballots(with_images[0], missing, k_max, progress, strict, reference, params, cache_dir,
+                               depth=depth)
+    return merge(table.select([t for t in techniques if t in table.techniques]), computed, techniques)

@@ -23,7 +23,11 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from vpr_msgs_py.markdown import pipe_table
+from vpr_voter.evaluation.inputs import BagInput
+from vpr_voter.evaluation.metrics import correct_matches
 from vpr_voter.stages.geometry import as_poses, planar_distance, wrap, yaw_of
+from vpr_voter.stages.pose_estimate import place_spacing
 
 RADII_M = (5.0, 10.0, 25.0)
 ANGLE_DEG = 30.0
@@ -114,17 +118,16 @@ def markdown(section: Mapping[str, Any]) -> list[str]:
              f"{section['queries_with_pose']} queries with a true pose. Recall within R m: share of them whose decided "
              f"place lies within R m (horizontal); with {angle:g} degrees: and within {angle:g} degrees of heading. "
              "Errors over the queries with a posed decision.", ""]
-    header = ("| K | rule / technique | " + " | ".join(f"≤ {r} m" for r in radii) + " | "
-              + " | ".join(f"≤ {r} m, {angle:g}°" for r in radii) + " | median m | p90 m |")
-    lines += [header, "| ---: | --- |" + " ---: |" * (2 * len(radii) + 2)]
+    header = ["K", "rule / technique", *(f"≤ {r} m" for r in radii), *(f"≤ {r} m, {angle:g}°" for r in radii),
+              "median m", "p90 m"]
     fmt = lambda v: "–" if v is None else f"{v:.2f}"  # noqa: E731
-    for k, entry in section["by_k"].items():
-        for kind, items in (("", entry["rules"]), ("technique ", entry["techniques"])):
-            for name, m in items.items():
-                lines.append(f"| {k} | {kind}{name} | " + " | ".join(f"{m['recall_within_m'][r]:.3f}" for r in radii) + " | "
-                             + " | ".join(f"{m['recall_within_m_and_angle'][r]:.3f}" for r in radii)
-                             + f" | {fmt(m['median_error_m'])} | {fmt(m['p90_error_m'])} |")
-    return lines + [""]
+    rows = [[k, f"{kind}{name}", *(f"{m['recall_within_m'][r]:.3f}" for r in radii),
+             *(f"{m['recall_within_m_and_angle'][r]:.3f}" for r in radii),
+             fmt(m["median_error_m"]), fmt(m["p90_error_m"])]
+            for k, entry in section["by_k"].items()
+            for kind, items in (("", entry["rules"]), ("technique ", entry["techniques"]))
+            for name, m in items.items()]
+    return lines + pipe_table(header, rows, "rl" + "r" * (2 * len(radii) + 2)) + [""]
 
 
 @dataclass(frozen=True, eq=False)
@@ -138,33 +141,25 @@ class PosedRun:
     source: Path  # the bag the map's poses came from
 
 
-def posed_run(bags: Sequence, map_bag, table, short_reads=None) -> PosedRun | None:
+def posed_run(bags: Sequence[BagInput], map_bag: BagInput | None, table) -> PosedRun | None:
     """The run's poses, or None when the map (`map_bag`, else the first bag holding references) has no
-    poses or no frame has a true pose (/vpr/query/pose in any of `bags`); `short_reads`: see
-    `vpr_msgs_py.bags.read_messages`."""
-    from vpr_msgs_py.bags import topics_of
-    from vpr_msgs_py.dataset import QUERY_POSE_TOPIC, REFERENCE_TOPIC
-    from vpr_msgs_py.dataset_bags import read_map_poses, read_query_poses
-
-    source = map_bag or next((b for b in bags if REFERENCE_TOPIC in topics_of(b)), None)
+    poses or no frame has a true pose (/vpr/query/pose in any of `bags`); the bags come read."""
+    source = map_bag or next((b for b in bags if b.has_map), None)
     if source is None:
         return None
-    places = read_map_poses(source, short_reads)
+    places = source.map_poses()
     query_poses: dict[int, Any] = {}
     for bag in bags:
-        if QUERY_POSE_TOPIC in topics_of(bag):
-            query_poses.update(read_query_poses(bag, short_reads))
+        query_poses.update(bag.query_poses)
     if not places.posed or not any(int(s) in query_poses for s in table.stamps):
         return None
     return PosedRun(pose_table([query_poses.get(int(s)) for s in table.stamps]), pose_table(places.poses),
-                    list(places.poses), query_poses, Path(source))
+                    list(places.poses), query_poses, source.path)
 
 
 def fit_position_scale(winners: np.ndarray, correct: np.ndarray, posed: PosedRun) -> float | None:
     """The position scale s of the module's definition over the frames where `correct` (F,) holds, or None
     when none of them has a posed decision, a true pose and a spacing > 0."""
-    from vpr_voter.stages.pose_estimate import place_spacing
-
     winners = np.asarray(winners, np.int64)
     error, _ = decision_errors(winners, posed.truth, posed.places)
     spacing = np.full(len(winners), np.nan)
@@ -191,8 +186,6 @@ def figure_data(posed: PosedRun, table, rows: Sequence[Mapping[str, Any]], ks: S
     """What the trajectory and error-CDF figures draw (`figures.write_localisation_figures`): the map's and
     the queries' poses and, per K, each rule's and technique's decided ids, wrong flags (not in the ground
     truth; False for frames without one) and position errors (NaN: no posed decision)."""
-    from vpr_voter.evaluation.metrics import correct_matches
-
     truth_ids = table.truth or [set()] * len(table.stamps)
     labelled = np.asarray(table.labelled, bool)
 

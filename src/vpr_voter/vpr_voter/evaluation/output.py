@@ -17,10 +17,12 @@ import os
 import secrets
 import shutil
 import socket
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
-from vpr_voter.evaluation.ballots import EvaluationError
+from vpr_voter.evaluation.errors import EvaluationError
+from vpr_voter.importers.output import writer_alive
 
 MARKER = ".vpr-evaluate"
 STAGING = ".report."  # staging folders are named "." + output name + STAGING + random suffix
@@ -115,7 +117,7 @@ def remove_stale_staging(out: Path) -> list[Path]:
     for path in out.parent.iterdir():
         if path.name.startswith(f".{out.name}{STAGING}") and path.is_dir() and not path.is_symlink():
             marker = read_marker(path)
-            if marker is not None and not _writer_alive(marker):
+            if marker is not None and not writer_alive(marker):
                 shutil.rmtree(path, ignore_errors=True)
                 removed.append(path)
     return removed
@@ -141,16 +143,19 @@ def commit(staging: Path, out: Path) -> None:
         os.replace(staging, out)  # a new folder, or over an empty one
 
 
-def _writer_alive(marker: dict[str, Any]) -> bool:
-    pid, host = marker.get("pid"), marker.get("host")
-    if not isinstance(pid, int):
-        return False  # a finished report moved aside, or a staging folder past its last step
-    if host != socket.gethostname():
-        return True  # another machine's run: cannot tell, so leave it
+
+@contextmanager
+def staged(out: Path) -> Iterator[Path]:
+    """A new staging folder for the report `out`, committed to `out` when the block completes; when it raises,
+    the staging folder is removed, and a failed write (OSError) becomes `cannot_write`'s one line."""
+    staging: Path | None = None
     try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
+        staging = new_staging(out)
+        yield staging
+        commit(staging, out)
+    except BaseException as error:
+        if staging is not None:
+            shutil.rmtree(staging, ignore_errors=True)
+        if isinstance(error, OSError):
+            raise cannot_write(f"the report {out}", error) from error
+        raise

@@ -9,53 +9,25 @@ from __future__ import annotations
 
 import csv
 import json
-import shutil
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
+from tqdm import tqdm
 
 from vpr_msgs_py.bags import ShortRead
-from vpr_voter.evaluation import significance, stages
+from vpr_msgs_py.markdown import pipe_table
+from vpr_voter.evaluation import localisation, significance, stages
 from vpr_voter.evaluation.ballots import BallotTable, DamagedImage
+from vpr_voter.evaluation.decisions import decision_figures, r
 from vpr_voter.evaluation.figures import LOCALISATION, caption, kind_of, write_figures
 from vpr_voter.evaluation.html import write_html
-from vpr_voter.evaluation.metrics import (RECALL_NS, answered, correct_matches, extended_precision, oracle_bound,
-                                          pr_curve, recall_at_n, threshold_at_precision)
-from vpr_voter.evaluation.output import cannot_write, check_output, commit, new_staging
+from vpr_voter.evaluation.metrics import RECALL_NS, correct_matches, oracle_bound
+from vpr_voter.evaluation.output import check_output, staged
 from vpr_voter.stages.raw_confidence import published_confidence
 from vpr_voter.voting.result import BatchResult
 from vpr_voter.voting.rules import RULES
 from vpr_voter.voting.vote import DEFAULT_FALLBACK_RULE, vote_batch
-
-DIGITS = 6
-
-
-def r(x: float) -> float:
-    return round(float(x), DIGITS)
-
-
-def decision_figures(winners: np.ndarray, confidence: np.ndarray, ranking: np.ndarray, hits: np.ndarray,
-                     truth: Sequence[set[int]], off_map: np.ndarray, ns: Sequence[int] = RECALL_NS) -> dict[str, Any]:
-    """The figures of decisions of labelled frames (`off_map`: those whose ground truth is empty):
-    correct, accuracy (correct over the on-map queries), AUC-PR, Extended Precision and recall at 100% and
-    99% precision (an answer to an off-map query is a false positive; recall over the on-map queries), R@N
-    of `ranking` for N in `ns` (on-map queries), the PR curve, and `off_map`: the share of off-map queries
-    answered (a decision with confidence > 0) and answered at the threshold of 99% precision
-    (`metrics.threshold_at_precision`)."""
-    on = ~np.asarray(off_map, bool)
-    positives, off = int(on.sum()), int((~on).sum())
-    curve = pr_curve(confidence, hits, positives)
-    threshold, recall_99 = threshold_at_precision(confidence, hits, 0.99, positives)
-    share = (lambda published: r(published[~on].mean())) if off else (lambda published: 0.0)
-    return dict(correct=int(hits.sum()), accuracy=r(hits.sum() / positives) if positives else 0.0, auc_pr=r(curve.auc),
-                extended_precision=r(extended_precision(curve)), recall_at_100_precision=r(curve.recall_at_full_precision), recall_at_99_precision=r(recall_99),
-                recall_at_n={str(n): r(v) for n, v in recall_at_n(ranking[on], [t for t, o in zip(truth, on) if o], ns).items()},
-                pr_curve={"precision": [r(x) for x in curve.precision], "recall": [r(x) for x in curve.recall]},
-                off_map={"queries": off, "answered": share(answered(winners, confidence)),
-                         "threshold_99_precision": None if threshold is None else r(threshold),
-                         "answered_at_99_precision": share(answered(winners, confidence, threshold))})
-
 
 def ground_truth_kind(table: BallotTable) -> np.ndarray:
     """(F,) decisions.csv's `ground_truth` of each frame: on-map, off-map, or none (no ground-truth message)."""
@@ -95,8 +67,6 @@ def evaluate(table: BallotTable, rules: list[str], ks: list[int], tie_break: str
     bound) is decided by `fallback_rule`, as the live voter decides it (None: undecided); either way it
     is counted in the rule's `refused_frames`. Rows carry the sequence stage's columns empty (`ROW_FIELDS`;
     `stages.run` fills them)."""
-    from tqdm import tqdm
-
     frames = np.arange(len(table.stamps)) if frames is None else np.asarray(frames)
     has_truth = table.truth is not None
     measured = np.flatnonzero(table.labelled[frames])  # positions in `frames` of the labelled frames
@@ -190,9 +160,7 @@ def write_report(out: Path, summary: dict[str, Any], rows: list[dict[str, Any]],
     the localisation section's figures (a posed run) and returns their names. A failed write (a full disk) is an
     EvaluationError naming `out`, the staging folder removed."""
     out = check_output(out)
-    staging: Path | None = None
-    try:
-        staging = new_staging(out)
+    with staged(out) as staging:
         report = dict(summary, **(extra or {}))
         (staging / "report.json").write_text(json.dumps(report, sort_keys=True, indent=1) + "\n")
         with open(staging / "decisions.csv", "w", newline="") as f:
@@ -207,13 +175,6 @@ def write_report(out: Path, summary: dict[str, Any], rows: list[dict[str, Any]],
         write_html(staging)
         for name, write in (writers or {}).items():
             write(staging / name)
-        commit(staging, out)
-    except BaseException as error:
-        if staging is not None:
-            shutil.rmtree(staging, ignore_errors=True)
-        if isinstance(error, OSError):
-            raise cannot_write(f"the report {out}", error) from error
-        raise
     return out
 
 
@@ -255,20 +216,17 @@ def markdown(report: dict[str, Any], figures: list[str]) -> str:
             lines += [f"![{caption(name)}]({name})" for name in figures
                       if name.endswith(f"_k{k}.png") and kind_of(name) not in LOCALISATION] + [""]
         else:
-            lines += ["| rule | mean confidence |", "| --- | ---: |"]
-            lines += [f"| {rule} | {e['mean_confidence']:.3f} |" for rule, e in entry["rules"].items()] + [""]
+            lines += pipe_table(["rule", "mean confidence"],
+                                ([rule, f"{e['mean_confidence']:.3f}"] for rule, e in entry["rules"].items()), "lr") + [""]
     if "calibration" in report:
         c = report["calibration"]
         lines += ["## Calibration (weights learned on one half, measured on the other)", "",
-                  f"Weights: {', '.join(f'{t} {w:.3f}' for t, w in c['weights'].items())}", "",
-                  "| rule | K | unweighted | weighted |", "| --- | ---: | ---: | ---: |"]
-        for row in c["held_out"]:
-            lines.append(f"| {row['rule']} | {row['k']} | {row['unweighted']:.3f} | {row['weighted']:.3f} |")
-        lines.append("")
+                  f"Weights: {', '.join(f'{t} {w:.3f}' for t, w in c['weights'].items())}", ""]
+        lines += pipe_table(["rule", "K", "unweighted", "weighted"],
+                            ([row["rule"], str(row["k"]), f"{row['unweighted']:.3f}", f"{row['weighted']:.3f}"]
+                             for row in c["held_out"]), "lrrr") + [""]
     if "localisation" in report:
-        from vpr_voter.evaluation.localisation import markdown as localisation_markdown
-
-        lines += localisation_markdown(report["localisation"])
+        lines += localisation.markdown(report["localisation"])
         lines += [f"![{caption(name)}]({name})" for name in figures if kind_of(name) in LOCALISATION] + [""]
     lines += stages.markdown(report)
     lines += [f"![{caption(name)}]({name})" for name in figures if not any(name.endswith(f"_k{k}.png") for k in report["by_k"])]
@@ -282,16 +240,16 @@ def off_map_markdown(k: str, entry: Mapping[str, Any], queries: Mapping[str, int
     lines = ["", f"### Off-map queries, K = {k}", "",
              f"{queries['off_map']} off-map queries (an empty ground truth: no reference is correct) beside "
              f"{queries['on_map']} on the map: accuracy and recall are over the on-map queries, and an answer to an "
-             "off-map query is a false positive.", "",
-             "| rule | on-map accuracy | recall @ 99% precision | off-map answered | at 99% precision (threshold) |",
-             "| --- | ---: | ---: | ---: | ---: |"]
+             "off-map query is a false positive.", ""]
+    rows = []
     for rule in entry["ranking"]:
         e = entry["rules"][rule]
         off = e["off_map"]
         threshold = "none reaches it" if off["threshold_99_precision"] is None else f"{off['threshold_99_precision']:.3f}"
-        lines.append(f"| {rule} | {e['accuracy']:.3f} | {e['recall_at_99_precision']:.3f} | {off['answered']:.3f} | "
-                     f"{off['answered_at_99_precision']:.3f} ({threshold}) |")
-    return lines
+        rows.append([rule, f"{e['accuracy']:.3f}", f"{e['recall_at_99_precision']:.3f}", f"{off['answered']:.3f}",
+                     f"{off['answered_at_99_precision']:.3f} ({threshold})"])
+    return lines + pipe_table(["rule", "on-map accuracy", "recall @ 99% precision", "off-map answered",
+                               "at 99% precision (threshold)"], rows, "lrrrr")
 
 
 def damaged_input(short_reads: Sequence[ShortRead], images: Sequence[DamagedImage]) -> dict[str, Any] | None:
@@ -327,14 +285,14 @@ def damage_markdown(damage: Mapping[str, Any] | None) -> list[str]:
 def metrics_table(what: str, items: Mapping[str, Mapping[str, Any]]) -> list[str]:
     """Markdown rows of correct, accuracy, AUC-PR, EP, recall @ 100% precision and R@N of rules or techniques
     ("–" where the ballots are not N deep)."""
-    lines = [f"| {what} | correct | accuracy | AUC-PR | EP | recall @ 100% precision | R@1 | R@5 | R@10 | R@25 |",
-             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    rows = []
     for name, e in items.items():
         rn = e["recall_at_n"]
-        recalls = " | ".join(f"{rn[n]:.3f}" if n in rn else "–" for n in ("1", "5", "10", "25"))
-        lines.append(f"| {name} | {e['correct']} | {e['accuracy']:.3f} | {e['auc_pr']:.3f} | {e['extended_precision']:.3f} | "
-                     f"{e['recall_at_100_precision']:.3f} | {recalls} |")
-    return lines
+        rows.append([name, str(e["correct"]), *(f"{e[field]:.3f}" for field in
+                                                  ("accuracy", "auc_pr", "extended_precision", "recall_at_100_precision")),
+                     *(f"{rn[n]:.3f}" if n in rn else "–" for n in ("1", "5", "10", "25"))])
+    return pipe_table([what, "correct", "accuracy", "AUC-PR", "EP", "recall @ 100% precision",
+                       "R@1", "R@5", "R@10", "R@25"], rows, "l" + "r" * 9)
 
 
 def best_sentence(best: Mapping[str, Any], frames: int) -> str:

@@ -41,13 +41,14 @@ import itertools
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, NamedTuple, Sequence
 
 import numpy as np
+import yaml
 
+from vpr_voter.stages.sequence import SequenceSettings, sequence_batch
 from vpr_voter.voting.profile import parse_tie_break
 from vpr_voter.voting.result import NO_DECISION
-from vpr_voter.stages.sequence import SequenceSettings, sequence_batch
 from vpr_voter.voting.vote import vote_batch
 
 MAX_TECHNIQUES = 16  # 65,535 subsets; beyond that the search is refused
@@ -192,16 +193,55 @@ def standard_error(per_block: np.ndarray) -> float:
     return float(per_block.std(ddof=1) / np.sqrt(len(per_block))) if len(per_block) > 1 else 0.0
 
 
-def select_ensemble(ids: np.ndarray, scores: np.ndarray, truth: Sequence[set[int]], techniques: Sequence[str],
-                    learn: np.ndarray, held: np.ndarray, rules: Sequence[str], ks: Sequence[int],
-                    weighted: bool = False, tie_break: str | None = None, max_size: int = 0,
-                    paper_rules: Sequence[str] = (), folds: int = FOLDS, stages: Sequence[SequenceSettings] = (),
-                    reference_count: int = 0) -> Selection:
-    """Search every subset of `techniques` (at most `max_size` of them; 0: any size) x `rules` x `ks`
-    (x weights when `weighted`) x `stages` (default: none only) on the `learn` frames of (F, N, K)
-    ballots, choose as the module says (`folds` contiguous blocks of `learn`, in its order); measure
-    the choice on `held`. `reference_count`: the places the stages run over (0: the largest id + 1)."""
-    started = time.perf_counter()
+class Scored(NamedTuple):
+    """A configuration's place in the search's order (ascending, best first: the module's step 2), and
+    the indices that name it."""
+
+    minus_correct: int  # -(correct decisions on the calibration frames)
+    minus_reciprocal: float  # -(sum of reciprocal ranks there), rounded to 1e-9
+    size: int  # techniques in the subset
+    stage: int  # index into the search's stages
+    rule: int  # index into the search's rules
+    k: int
+    weighted: int  # 0: unweighted; 1: accuracy weights
+    subset: int  # index into the search's subsets
+
+
+@dataclass(frozen=True, eq=False)
+class SearchSpace:
+    """The configurations searched (subsets x rules x K x weights x stages) and what scores them on the
+    calibration frames (`learn`)."""
+
+    ids: np.ndarray  # (F, N, K) ballots of every frame
+    scores: np.ndarray  # (F, N, K)
+    techniques: tuple[str, ...]
+    rules: tuple[str, ...]
+    ks: tuple[int, ...]
+    stages: tuple[SequenceSettings, ...]
+    tie_break: str | None
+    learn: np.ndarray  # the calibration frames, in their order
+    places: int  # above every id and correct id (the truth keys' stride)
+    stage_places: int  # the places the stages run over
+    subsets: list[tuple[int, ...]]  # the technique indices of each subset
+    mask: np.ndarray  # (S, N) bool: the techniques of each subset
+    learn_keys: np.ndarray  # `truth_keys` of the calibration frames
+    top1_learn: np.ndarray  # (len(learn), N) bool: each technique's top-1 is correct
+    block: np.ndarray  # (len(learn),) the block of each calibration frame (`fold_blocks`)
+    weight_options: list[np.ndarray | None]  # None (unweighted), then, when weighted, (len(learn), N) weights
+    every_weights: list[np.ndarray | None]  # the same for every frame (a stage's whole stream)
+
+    @property
+    def blocks(self) -> int:
+        return int(self.block.max()) + 1
+
+    def voted_frames(self, stage: SequenceSettings) -> np.ndarray:
+        """The frames a configuration votes on: the calibration frames, or every frame for a stage."""
+        return self.learn if not stage.enabled else np.arange(len(self.ids))
+
+
+def check_search(ids: np.ndarray, techniques: Sequence[str], learn: np.ndarray, held: np.ndarray, ks: Sequence[int],
+                 folds: int) -> None:
+    """SelectionError when the search cannot run as asked."""
     n = len(techniques)
     if n == 0 or not len(learn) or not len(held):
         raise SelectionError("--select needs techniques and frames on both splits")
@@ -212,124 +252,176 @@ def select_ensemble(ids: np.ndarray, scores: np.ndarray, truth: Sequence[set[int
         raise SelectionError(f"K = {max(ks)} is beyond the ballots' {ids.shape[2]} ids")
     if folds < 1:
         raise SelectionError(f"folds must be >= 1, got {folds}")
-    stages = tuple(stages) or (SequenceSettings(),)
-    learn, held = np.asarray(learn), np.asarray(held)
-    frames = len(ids)
+
+
+def search_space(ids: np.ndarray, scores: np.ndarray, truth: Sequence[set[int]], techniques: Sequence[str],
+                 learn: np.ndarray, rules: Sequence[str], ks: Sequence[int], weighted: bool, tie_break: str | None,
+                 max_size: int, folds: int, stages: Sequence[SequenceSettings],
+                 reference_count: int) -> SearchSpace:
+    """`select_ensemble`'s configurations and the calibration frames' truth, blocks and weights: a
+    calibration frame's weights are learned on the other blocks; every other frame's (a stage's
+    stream) on every calibration frame."""
+    n, frames = len(techniques), len(ids)
+    learn = np.asarray(learn)
     places = int(max(ids.max(initial=0), max((max(t) for t in truth if t), default=0))) + 1
-    stage_places = max(int(reference_count), int(ids.max(initial=0)) + 1)
-    sizes = range(1, (max_size or n) + 1)
-    subsets = [s for size in sizes for s in itertools.combinations(range(n), size)]
+    subsets = [s for size in range(1, (max_size or n) + 1) for s in itertools.combinations(range(n), size)]
+    mask = np.zeros((len(subsets), n), bool)
+    for s, subset in enumerate(subsets):
+        mask[s, list(subset)] = True
     learn_keys = truth_keys(truth, learn, places)
     top1_learn = correct_of_matrix(ids[learn, :, 0], learn_keys, places)
     block = fold_blocks(len(learn), folds)
-    blocks = int(block.max()) + 1
-    block_sizes = np.bincount(block, minlength=blocks)
     weight_options: list[np.ndarray | None] = [None]
     if weighted:
         weight_options.append(cross_validated_weights(top1_learn, block))
     every_weights = [None if w is None else np.tile(technique_weights(top1_learn), (frames, 1)) for w in weight_options]
     for w, every in zip(weight_options, every_weights):
         if w is not None:
-            every[learn] = w  # a calibration frame keeps its cross-validated weights; the other frames all of them
-    scored: list[tuple] = []  # (-correct, -reciprocal ranks, size, stage, rule index, k, weighted, subset index)
-    mask = np.zeros((len(subsets), n), bool)
-    for s, subset in enumerate(subsets):
-        mask[s, list(subset)] = True
+            every[learn] = w
+    return SearchSpace(ids, scores, tuple(techniques), tuple(rules), tuple(int(k) for k in ks),
+                       tuple(stages) or (SequenceSettings(),), tie_break, learn, places,
+                       max(int(reference_count), int(ids.max(initial=0)) + 1), subsets, mask, learn_keys, top1_learn,
+                       block, weight_options, every_weights)
 
-    ballots: dict[tuple[bool, int], tuple[np.ndarray, np.ndarray]] = {}
 
-    def subset_ballots(subset_mask: np.ndarray, k: int, on: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(S * len(on), N, k) ids and scores of the frames `on` for each subset: the others abstain."""
-        count = len(subset_mask)
-        return (np.where(subset_mask[:, None, :, None], ids[on][None, :, :, :k], NO_DECISION).reshape(-1, n, k),
-                np.broadcast_to(scores[on][None, :, :, :k], (count, len(on), n, k)).reshape(-1, n, k))
+def subset_ballots(space: SearchSpace, subset_mask: np.ndarray, k: int,
+                   on: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(S * len(on), N, k) ids and scores of the frames `on` for each subset of `subset_mask` (S, N): the
+    others abstain."""
+    count, n = subset_mask.shape
+    ids, scores = space.ids[on][None, :, :, :k], space.scores[on][None, :, :, :k]
+    return (np.where(subset_mask[:, None, :, None], ids, NO_DECISION).reshape(-1, n, k),
+            np.broadcast_to(scores, (count, len(on), n, k)).reshape(-1, n, k))
 
-    def decide(stage: SequenceSettings, rule: str, k: int, subset_mask: np.ndarray, w_index: int,
-               rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(S, len(rows)) winners and (S, len(rows), C) rankings of the subsets of `subset_mask` (S, N) on
-        `rows`: the rule's over those frames, or the stage's after the rule over every frame."""
-        on = rows if not stage.enabled else np.arange(frames)
-        count = len(subset_mask)
-        if subset_mask is mask:  # the whole search: its ballots made once per K and stream
+
+def decide(space: SearchSpace, stage: SequenceSettings, rule: str, k: int, subset_mask: np.ndarray, weighted: int,
+           ballots: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(S, len(learn)) winners and (S, len(learn), C) rankings of the subsets of `subset_mask` (S, N) on the
+    calibration frames: the rule's over those frames, or the stage's after the rule over every frame.
+    `ballots`: their `subset_ballots`, when made already."""
+    count, frames, learn = len(subset_mask), len(space.ids), space.learn
+    sub_ids, sub_scores = ballots if ballots is not None else subset_ballots(space, subset_mask, k,
+                                                                             space.voted_frames(stage))
+    w = (space.weight_options if not stage.enabled else space.every_weights)[weighted]
+    result = vote_batch(rule, sub_ids, sub_scores, weights=None if w is None else np.tile(w, (count, 1)),
+                        tie_break=space.tie_break)
+    if not stage.enabled:
+        return result.winners.reshape(count, len(learn)), result.ranking.reshape(count, len(learn), -1)
+    staged = sequence_batch(stage, result.ranking, result.scores, places=space.stage_places,
+                            starts=np.arange(count) * frames)
+    return staged.winners.reshape(count, frames)[:, learn], staged.ranking.reshape(count, frames, -1)[:, learn]
+
+
+def score_configurations(space: SearchSpace) -> list[Scored]:
+    """Every configuration's `Scored` on the calibration frames, best first (the module's steps 1-2); one
+    `vote_batch` call per (K, stage, weights, rule) over every subset at once."""
+    count, learn = len(space.subsets), len(space.learn)
+    scored: list[Scored] = []
+    ballots: dict[tuple[bool, int], tuple[np.ndarray, np.ndarray]] = {}  # the subsets' ballots of one K and stream
+    for k in space.ks:
+        for g, stage in enumerate(space.stages):
             if (stage.enabled, k) not in ballots:
                 ballots.clear()
-                ballots[stage.enabled, k] = subset_ballots(mask, k, on)
-            sub_ids, sub_scores = ballots[stage.enabled, k]
-        else:
-            sub_ids, sub_scores = subset_ballots(subset_mask, k, on)
-        w = (weight_options if not stage.enabled else every_weights)[w_index]
-        result = vote_batch(rule, sub_ids, sub_scores, weights=None if w is None else np.tile(w, (count, 1)),
-                            tie_break=tie_break)
-        winners, ranking = result.winners, result.ranking
-        if stage.enabled:
-            staged = sequence_batch(stage, result.ranking, result.scores, places=stage_places,
-                                    starts=np.arange(count) * frames)
-            winners = staged.winners.reshape(count, frames)[:, rows]
-            ranking = staged.ranking.reshape(count, frames, -1)[:, rows]
-            return winners, ranking
-        return winners.reshape(count, len(rows)), ranking.reshape(count, len(rows), -1)
+                ballots[stage.enabled, k] = subset_ballots(space, space.mask, k, space.voted_frames(stage))
+            for weighted in range(len(space.weight_options)):
+                for r_index, rule in enumerate(space.rules):
+                    winners, ranking = decide(space, stage, rule, k, space.mask, weighted, ballots[stage.enabled, k])
+                    hits = correct_of(winners.reshape(-1), space.learn_keys, space.places, learn)
+                    hits = hits.reshape(count, -1).sum(axis=1)
+                    rr = reciprocal_ranks(ranking.reshape(count * learn, -1), space.learn_keys, space.places, learn)
+                    rr = np.round(rr.reshape(count, learn).sum(axis=1), 9)
+                    scored += [Scored(-int(hits[s]), -float(rr[s]), len(space.subsets[s]), g, r_index, k, weighted, s)
+                               for s in range(count)]
+    return sorted(scored)
 
-    for k in ks:
-        for g, stage in enumerate(stages):
-            for w_index in range(len(weight_options)):
-                for r_index, rule in enumerate(rules):
-                    winners, ranking = decide(stage, rule, int(k), mask, w_index, learn)
-                    hits = correct_of(winners.reshape(-1), learn_keys, places, len(learn)).reshape(len(subsets), -1).sum(axis=1)
-                    rr = reciprocal_ranks(ranking.reshape(len(subsets) * len(learn), -1), learn_keys, places, len(learn))
-                    rr = np.round(rr.reshape(len(subsets), len(learn)).sum(axis=1), 9)
-                    scored += [(-int(hits[s]), -float(rr[s]), len(subsets[s]), g, r_index, int(k), w_index, s)
-                               for s in range(len(subsets))]
-    scored.sort()
 
-    def configuration(entry: tuple[int, ...]) -> Configuration:
-        _, _, _, g, r_index, k, w_index, s = entry
-        chosen = subsets[s]
-        w = technique_weights(top1_learn) if w_index else None  # the choice's weights: from every calibration frame
-        return Configuration(tuple(techniques[i] for i in chosen), rules[r_index], int(k),
-                             () if w is None else tuple(float(w[i]) for i in chosen), stages[g])
+def configuration_of(space: SearchSpace, entry: Scored) -> Configuration:
+    """The configuration `entry` names; its weights (when weighted) learned on every calibration frame."""
+    chosen = space.subsets[entry.subset]
+    w = technique_weights(space.top1_learn) if entry.weighted else None
+    return Configuration(tuple(space.techniques[i] for i in chosen), space.rules[entry.rule], int(entry.k),
+                         () if w is None else tuple(float(w[i]) for i in chosen), space.stages[entry.stage])
 
-    def learn_hits(entry: tuple[int, ...]) -> np.ndarray:
-        """(len(learn),) bool: the entry's decisions on the calibration frames are correct (as scored)."""
-        _, _, _, g, r_index, k, w_index, s = entry
-        winners, _ = decide(stages[g], rules[r_index], k, mask[s][None], w_index, learn)  # as searched: abstentions
-        return correct_of(winners[0], learn_keys, places)
 
+def learn_hits(space: SearchSpace, entry: Scored) -> np.ndarray:
+    """(len(learn),) bool: the entry's decisions on the calibration frames are correct (as scored)."""
+    winners, _ = decide(space, space.stages[entry.stage], space.rules[entry.rule], entry.k,
+                        space.mask[entry.subset][None], entry.weighted)  # as searched: abstentions
+    return correct_of(winners[0], space.learn_keys, space.places)
+
+
+def simplicity(space: SearchSpace, entry: Scored) -> tuple:
+    """The module's step 4's order: baselines (a single technique, or a rule over all techniques) first,
+    then the fewest techniques; no stage before a stage; then the search's order."""
+    staged = int(space.stages[entry.stage].enabled)  # a stage: one choice more than none
+    if entry.size == 1 or entry.size == len(space.techniques):
+        return (0, staged) + entry
+    return (1, entry.size, staged) + entry
+
+
+def choose(space: SearchSpace, scored: list[Scored]) -> tuple[Scored, float, int]:
+    """(the choice, the noise, the configurations within it) of the module's steps 3-4 over `scored`
+    (`score_configurations`')."""
+    top, learn = scored[0], len(space.learn)
+    per_block = np.bincount(space.block, weights=learn_hits(space, top), minlength=space.blocks)
+    noise = standard_error(per_block / np.bincount(space.block, minlength=space.blocks))
+    threshold = -top.minus_correct / learn - noise - 1e-12
+    within = [e for e in scored if -e.minus_correct / learn >= threshold]
+    return min(within, key=lambda e: simplicity(space, e)), noise, len(within)
+
+
+def held_accuracy(space: SearchSpace, config: Configuration, held: np.ndarray, held_keys: np.ndarray) -> float:
+    """The configuration's accuracy on the held-out frames (a stage after the rule over every frame)."""
+    index = [space.techniques.index(t) for t in config.techniques]
+    on = held if not config.stage.enabled else np.arange(len(space.ids))
+    result = vote_batch(config.rule, space.ids[on][:, index, :config.k], space.scores[on][:, index, :config.k],
+                        weights=list(config.weights) or None, tie_break=space.tie_break)
+    winners = result.winners
+    if config.stage.enabled:
+        winners = sequence_batch(config.stage, result.ranking, result.scores, places=space.stage_places).winners[held]
+    return float(correct_of(winners, held_keys, space.places).mean())
+
+
+def held_out_report(space: SearchSpace, truth: Sequence[set[int]], held: np.ndarray, scored: list[Scored],
+                    choice: Scored, noise: float, within: int, paper_rules: Sequence[str], started: float) -> Selection:
+    """The `Selection`: the choice and the top ten on the held-out frames beside the best single
+    technique, `paper_rules` over every technique at the choice's K, and the oracle; `started`: the
+    search's `time.perf_counter()`."""
+    held = np.asarray(held)
+    held_keys = truth_keys(truth, held, space.places)
+    learn, techniques = len(space.learn), space.techniques
+    best = configuration_of(space, choice)
+    runners_up = [(configuration_of(space, e), -e.minus_correct / learn,
+                   held_accuracy(space, configuration_of(space, e), held, held_keys)) for e in scored[:10]]
+    top1_held = correct_of_matrix(space.ids[held, :, 0], held_keys, space.places)
+    single, learn_single = top1_held.mean(axis=0), space.top1_learn.mean(axis=0)
+    paper = {rule: held_accuracy(space, Configuration(techniques, rule, best.k), held, held_keys) for rule in paper_rules}
     top = scored[0]
-    noise = standard_error(np.bincount(block, weights=learn_hits(top), minlength=blocks) / block_sizes)
-    threshold = -top[0] / len(learn) - noise - 1e-12
-    within = [e for e in scored if -e[0] / len(learn) >= threshold]
-
-    def simplest(entry: tuple) -> tuple:
-        baseline = entry[2] == 1 or entry[2] == n  # a single technique, or a rule over all techniques
-        staged = int(stages[entry[3]].enabled)  # a stage: one choice more than none
-        return (0, staged) + entry if baseline else (1, entry[2], staged) + entry
-    choice = min(within, key=simplest)
-
-    held_keys = truth_keys(truth, held, places)
-
-    def held_accuracy(config: Configuration) -> float:
-        index = [list(techniques).index(t) for t in config.techniques]
-        on = held if not config.stage.enabled else np.arange(frames)
-        result = vote_batch(config.rule, ids[on][:, index, :config.k], scores[on][:, index, :config.k],
-                            weights=list(config.weights) or None, tie_break=tie_break)
-        winners = result.winners
-        if config.stage.enabled:
-            winners = sequence_batch(config.stage, result.ranking, result.scores, places=stage_places).winners[held]
-        return float(correct_of(winners, held_keys, places).mean())
-
-    best = configuration(choice)
-    runners_up = [(configuration(e), -e[0] / len(learn), held_accuracy(configuration(e))) for e in scored[:10]]
-    top1_held = correct_of_matrix(ids[held, :, 0], held_keys, places)
-    single = top1_held.mean(axis=0)
-    best_single = (techniques[int(np.argmax(single))], float(single.max()))
-    learn_single = top1_learn.mean(axis=0)
-    paper = {rule: held_accuracy(Configuration(tuple(techniques), rule, best.k)) for rule in paper_rules}
-    return Selection(best, -choice[0] / len(learn), held_accuracy(best), best_single, paper,
+    return Selection(best, -choice.minus_correct / learn, held_accuracy(space, best, held, held_keys),
+                     (techniques[int(np.argmax(single))], float(single.max())), paper,
                      float(top1_held.any(axis=1).mean()), len(scored), time.perf_counter() - started, runners_up,
-                     top=configuration(top), top_learn_accuracy=-top[0] / len(learn),
-                     top_held_out_accuracy=runners_up[0][2], noise=noise, within_noise=len(within), folds=blocks,
+                     top=configuration_of(space, top), top_learn_accuracy=-top.minus_correct / learn,
+                     top_held_out_accuracy=runners_up[0][2], noise=noise, within_noise=within, folds=space.blocks,
                      learn_best_single=(techniques[int(np.argmax(learn_single))], float(learn_single.max())),
-                     tie_break=parse_tie_break(tie_break))
+                     tie_break=parse_tie_break(space.tie_break))
+
+
+def select_ensemble(ids: np.ndarray, scores: np.ndarray, truth: Sequence[set[int]], techniques: Sequence[str],
+                    learn: np.ndarray, held: np.ndarray, rules: Sequence[str], ks: Sequence[int],
+                    weighted: bool = False, tie_break: str | None = None, max_size: int = 0,
+                    paper_rules: Sequence[str] = (), folds: int = FOLDS, stages: Sequence[SequenceSettings] = (),
+                    reference_count: int = 0) -> Selection:
+    """Search every subset of `techniques` (at most `max_size` of them; 0: any size) x `rules` x `ks`
+    (x weights when `weighted`) x `stages` (default: none only) on the `learn` frames of (F, N, K)
+    ballots, choose as the module says (`folds` contiguous blocks of `learn`, in its order); measure
+    the choice on `held`. `reference_count`: the places the stages run over (0: the largest id + 1)."""
+    started = time.perf_counter()
+    check_search(ids, techniques, learn, held, ks, folds)
+    space = search_space(ids, scores, truth, techniques, learn, rules, ks, weighted, tie_break, max_size, folds, stages,
+                         reference_count)
+    scored = score_configurations(space)
+    choice, noise, within = choose(space, scored)
+    return held_out_report(space, truth, held, scored, choice, noise, within, paper_rules, started)
 
 
 def correct_of_matrix(top1: np.ndarray, keys: np.ndarray, places: int) -> np.ndarray:
@@ -358,8 +450,6 @@ def voter_parameters(selection: Selection) -> dict[str, Any]:
 
 def write_voter_parameters(path: str | Path, selection: Selection, learned_on: str, measured_on: str) -> None:
     """The chosen configuration as a ROS 2 parameters file (`vpr-voter --ros-args --params-file PATH`)."""
-    import yaml
-
     best = selection.best
     header = [f"# vpr-evaluate --select: {best.label()}",
               f"# chosen on {learned_on} (accuracy {selection.learn_accuracy:.3f}); on {measured_on}: "

@@ -5,10 +5,10 @@ run) and the chosen ensemble (`--select`); their report entries (report.json key
 sections and figures.
 
 Splits (`--split`): `blocks` (default) learns on the first half of the frames and reports on the
-second; `interleaved` on even and odd frames (see `calibration.split_frames`). Nothing is tuned on
+second; `interleaved` on even and odd frames (see `splits.split_frames`). Nothing is tuned on
 the split reported. The sequence stage runs over the whole stream (as live: causal, its window may
 reach back across the split's border, by the ballots only, never by their truth).
-Figures are those of the labelled frames (`report.decision_figures`): an off-map query (an empty
+Figures are those of the labelled frames (`decisions.decision_figures`): an off-map query (an empty
 ground truth) is a negative, a frame without a ground-truth message has none. `--calibration FILE`
 relearns nothing: each rule, K and the run's stage takes the file's entry for them
 (`calibration.load_calibration`), measured on every labelled frame; decisions.csv's `probability` is
@@ -24,15 +24,20 @@ from typing import Any, Callable
 
 import numpy as np
 
-from vpr_voter.stages.calibration import (METHODS, Calibration, CalibrationError, batch_evidence, fit_calibration,
-                                   load_calibration, reliability, split_frames, write_calibrations)
+from vpr_msgs_py.markdown import pipe_table
 from vpr_voter.evaluation.ballots import BallotTable, EvaluationError
+from vpr_voter.evaluation.calibrate import fit_calibration
+from vpr_voter.evaluation.decisions import decision_figures
 from vpr_voter.evaluation.localisation import PosedRun, fit_position_scale
 from vpr_voter.evaluation.metrics import correct_matches
-from vpr_voter.stages.raw_confidence import published_confidence
-from vpr_voter.voting.rules import PAPER_RULES
+from vpr_voter.evaluation.reliability import reliability
 from vpr_voter.evaluation.selection import SelectionError, select_ensemble, write_voter_parameters
+from vpr_voter.evaluation.splits import split_frames
+from vpr_voter.stages.calibration import (METHODS, Calibration, CalibrationError, batch_evidence, load_calibration,
+                                          write_calibrations)
+from vpr_voter.stages.raw_confidence import published_confidence
 from vpr_voter.stages.sequence import SEQUENCE_STAGES, SequenceError, SequenceSettings, sequence_batch
+from vpr_voter.voting.rules import PAPER_RULES
 from vpr_voter.voting.vote import vote_batch
 
 DIGITS = 6
@@ -213,9 +218,7 @@ class Decisions:
 
     def figures(self, winners: np.ndarray, confidence: np.ndarray, ranking: np.ndarray,
                 frames: np.ndarray | None = None) -> dict[str, Any]:
-        """`report.decision_figures` of the labelled frames among `frames` (default all)."""
-        from vpr_voter.evaluation.report import decision_figures
-
+        """`decisions.decision_figures` of the labelled frames among `frames` (default all)."""
         table = self.table
         frames = np.arange(len(table.stamps)) if frames is None else np.asarray(frames)
         frames = frames[table.labelled[frames]]
@@ -254,9 +257,9 @@ def settings_json(settings: SequenceSettings) -> dict[str, Any]:
 
 
 def measures(runs: Decisions, confidence: np.ndarray, winners: np.ndarray, frames: np.ndarray) -> dict[str, Any]:
-    """A confidence's calibration measures on the labelled `frames`: `calibration.reliability`'s bins and
+    """A confidence's calibration measures on the labelled `frames`: `reliability.reliability`'s bins and
     ECE (every labelled frame; an off-map query's decision is wrong), with AUC-PR and recall at 100% / 99%
-    precision over the on-map queries (`report.decision_figures`) and the off-map queries answered."""
+    precision over the on-map queries (`decisions.decision_figures`) and the off-map queries answered."""
     table = runs.table
     frames = frames[table.labelled[frames]]
     hits = correct_matches(winners[frames], [table.truth[f] for f in frames])
@@ -364,44 +367,40 @@ def markdown(report: dict[str, Any]) -> list[str]:
     lines: list[str] = []
     if "sequence" in report:
         s = report["sequence"]
-        st = s["settings"]
-        what = (f"path, L = {st['sequence_length']}, velocities {st['velocity_min']:g}..{st['velocity_max']:g} "
-                f"in {st['velocity_steps']} steps" if st["sequence"] == "path"
-                else f"hmm, band +-{st['hmm_band']}, floor {st['hmm_floor']:g}, steps centred on "
-                     f"{int(np.floor((st['velocity_min'] + st['velocity_max']) / 2 + 0.5))} place(s) per frame")
-        lines += [f"## Sequence stage ({what})", "", "Causal: a frame's answer uses that frame and earlier ones only.", "",
-                  "| rule | K | frame by frame | sequence | AUC-PR | recall @ 100% precision | recall @ 99% precision | "
-                  "R@5 | off-map answered |",
-                  "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+        st = SequenceSettings(**s["settings"])  # a setting the report lacks: the stage's default
+        least, largest = st.hmm_steps()
+        what = (f"path, L = {st.sequence_length}, velocities {st.velocity_min:g}..{st.velocity_max:g} "
+                f"in {st.velocity_steps} steps" if st.sequence == "path"
+                else f"hmm, band +-{st.hmm_band}, floor {st.hmm_floor:g}, steps centred on "
+                     f"{(least + largest) // 2} place(s) per frame")
+        lines += [f"## Sequence stage ({what})", "", "Causal: a frame's answer uses that frame and earlier ones only.", ""]
+        rows = []
         for k, entry in s["by_k"].items():
             for rule, e in entry["rules"].items():
                 off = f"{e['off_map']['answered']:.3f} of {e['off_map']['queries']}" if e["off_map"]["queries"] else "-"
-                lines.append(f"| {rule} | {k} | {e['frame_accuracy']:.3f} | {e['accuracy']:.3f} | {e['auc_pr']:.3f} | "
-                             f"{e['recall_at_100_precision']:.3f} | {e['recall_at_99_precision']:.3f} | "
-                             f"{e['recall_at_n']['5']:.3f} | {off} |")
-        lines.append("")
+                rows.append([rule, k, f"{e['frame_accuracy']:.3f}", f"{e['accuracy']:.3f}", f"{e['auc_pr']:.3f}",
+                             f"{e['recall_at_100_precision']:.3f}", f"{e['recall_at_99_precision']:.3f}",
+                             f"{e['recall_at_n']['5']:.3f}", off])
+        lines += pipe_table(["rule", "K", "frame by frame", "sequence", "AUC-PR", "recall @ 100% precision",
+                             "recall @ 99% precision", "R@5", "off-map answered"], rows, "l" + "r" * 8) + [""]
         if s["sweep"]["lengths"]:
             lengths = s["sweep"]["lengths"]
-            lines += ["Accuracy over the sequence length L:", "",
-                      "| rule | K | " + " | ".join(f"L = {n}" for n in lengths) + " |",
-                      "| --- | ---: | " + " | ".join("---:" for _ in lengths) + " |"]
-            for k, entry in s["sweep"]["by_k"].items():
-                for rule, row in entry.items():
-                    lines.append(f"| {rule} | {k} | " + " | ".join(f"{row[str(n)]:.3f}" for n in lengths) + " |")
+            lines += ["Accuracy over the sequence length L:", ""]
+            lines += pipe_table(["rule", "K", *(f"L = {n}" for n in lengths)],
+                                ([rule, k, *(f"{row[str(n)]:.3f}" for n in lengths)]
+                                 for k, entry in s["sweep"]["by_k"].items() for rule, row in entry.items()),
+                                "l" + "r" * (len(lengths) + 1))
             lines += [""] + [f"![sequence-k{k}.png](sequence-k{k}.png)" for k in s["sweep"]["by_k"]] + [""]
     if "probability_calibration" in report:
         c = report["probability_calibration"]
         lines += [f"## Calibrated confidence ({c['method']}; learned on {c['learned_on']}, measured on {c['measured_on']})", "",
                   f"Before: the rule's (or the sequence stage's) own confidence; after: the calibrated probability "
-                  f"(`{c['file']}`, voter: `-p calibration:=FILE`). ECE over 10 equal bins.", "",
-                  "| rule | K | sequence | accuracy | ECE before | ECE after | AUC-PR before | after | "
-                  "R @ 100% P before | after | R @ 99% P before | after |",
-                  "| --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
-        for e in c["entries"]:
-            b, a = e["before"], e["after"]
-            lines.append(f"| {e['rule']} | {e['k']} | {e['sequence']} | {e['accuracy']:.3f} | {b['ece']:.3f} | {a['ece']:.3f} | "
-                         f"{b['auc_pr']:.3f} | {a['auc_pr']:.3f} | {b['recall_at_100_precision']:.3f} | "
-                         f"{a['recall_at_100_precision']:.3f} | {b['recall_at_99_precision']:.3f} | {a['recall_at_99_precision']:.3f} |")
+                  f"(`{c['file']}`, voter: `-p calibration:=FILE`). ECE over 10 equal bins.", ""]
+        rows = [[e["rule"], str(e["k"]), e["sequence"], f"{e['accuracy']:.3f}",
+                 *(f"{x[name]:.3f}" for name in ("ece", "auc_pr", "recall_at_100_precision", "recall_at_99_precision")
+                   for x in (e["before"], e["after"]))] for e in c["entries"]]
+        lines += pipe_table(["rule", "K", "sequence", "accuracy", "ECE before", "ECE after", "AUC-PR before", "after",
+                             "R @ 100% P before", "after", "R @ 99% P before", "after"], rows, "lrl" + "r" * 9)
         lines += [""] + [f"![reliability-k{k}.png](reliability-k{k}.png)" for k in sorted({e["k"] for e in c["entries"]})] + [""]
     if "selection" in report:
         s = report["selection"]
@@ -415,17 +414,17 @@ def markdown(report: dict[str, Any]) -> list[str]:
                   f"{s['searched']} configurations (technique subsets x {', '.join(s['rules'])} x K = "
                   f"{', '.join(map(str, s['ks']))}{' x weights' if s['weighted'] else ''} x sequence stage "
                   f"{', '.join(s.get('stages', ['none']))}); the voter's parameters: "
-                  f"`{s['file']}` (`vpr-voter --ros-args --params-file {s['file']}`).", "",
-                  "| configuration | held-out accuracy |", "| --- | ---: |",
-                  f"| selected: {label} (calibration split {s['learn_accuracy']:.3f}) | {s['held_out_accuracy']:.3f} |",
-                  f"| best single technique: {s['best_single']['name']} | {s['best_single']['accuracy']:.3f} |"]
-        lines += [f"| {rule}, all techniques, K = {best['k']} | {acc:.3f} |" for rule, acc in s["paper_rules"].items()]
+                  f"`{s['file']}` (`vpr-voter --ros-args --params-file {s['file']}`).", ""]
+        rows = [[f"selected: {label} (calibration split {s['learn_accuracy']:.3f})", f"{s['held_out_accuracy']:.3f}"],
+                [f"best single technique: {s['best_single']['name']}", f"{s['best_single']['accuracy']:.3f}"],
+                *([f"{rule}, all techniques, K = {best['k']}", f"{acc:.3f}"] for rule, acc in s["paper_rules"].items())]
         top = s.get("top")
         if top and (top["techniques"], top["rule"], top["k"]) != (best["techniques"], best["rule"], best["k"]):
-            lines.append(f"| highest on the calibration split: {top['rule']}, K = {top['k']}, {' + '.join(top['techniques'])}"
-                         f" ({top['learn_accuracy']:.3f}; not chosen: a simpler one is within noise) | "
-                         f"{top['held_out_accuracy']:.3f} |")
-        lines += [f"| oracle bound (some technique's top-1 correct) | {s['oracle']:.3f} |", "",
+            rows.append([f"highest on the calibration split: {top['rule']}, K = {top['k']}, {' + '.join(top['techniques'])}"
+                         f" ({top['learn_accuracy']:.3f}; not chosen: a simpler one is within noise)",
+                         f"{top['held_out_accuracy']:.3f}"])
+        rows.append(["oracle bound (some technique's top-1 correct)", f"{s['oracle']:.3f}"])
+        lines += pipe_table(["configuration", "held-out accuracy"], rows, "lr") + ["",
                   f"The choice is the simplest configuration within one standard error ({s.get('noise', 0):.3f}, from "
                   f"{s.get('folds', 0)} contiguous blocks of the calibration split) of the highest score there: a single "
                   "technique or a rule over all techniques first, else the fewest techniques; without a sequence "

@@ -18,12 +18,11 @@ A frame without a decision (winner -1) has no evidence: its confidence is 0, nev
 A file learned before the last three features existed names only the first four and still loads
 (its map reads the features it names).
 
-Maps (`method`): ``logistic`` (default), P = 1 / (1 + exp(-(b + w . x))) over the features
-(scikit-learn's LogisticRegression on standardised features, L2, its strength chosen by
-cross-validation on the calibration split; stored in the features' own units); ``isotonic``, a non-decreasing step map of the one feature with the best AUC-PR on the
-calibration split (scikit-learn's IsotonicRegression; linear between its breakpoints, clipped
-outside). A split where every decision is right (or every one wrong) gives ``constant``: the
-Laplace-smoothed rate (hits + 1) / (frames + 2). scikit-learn is needed to learn, not to load.
+Maps (`method`): ``logistic`` (default), P = 1 / (1 + exp(-(b + w . x))) over the features (in the
+features' own units); ``isotonic``, a non-decreasing map of one feature, linear between its
+breakpoints (x, y), clipped outside; ``constant``, one probability for every decided frame. This
+module loads and applies a map; the evaluator learns one (`vpr_voter.evaluation.calibrate`, which
+defines how each method is fitted), so the voter needs neither scikit-learn nor the evaluator.
 
 A calibration learned on a run with poses (the map's and the queries') also carries ``position_scale``:
 the per-axis RMS position error of that run's right decisions in units of the map's place spacing
@@ -50,7 +49,6 @@ FORMAT = "vpr-ensemble calibration 1"
 FEATURES: tuple[str, ...] = ("rule_confidence", "margin", "agreement", "sequence_score", "vote_agreement",
                              "belief_entropy", "lost")
 METHODS: tuple[str, ...] = ("logistic", "isotonic")
-ECE_BINS = 10
 LOST_SETTINGS = ("hmm_lost", "hmm_return", "hmm_lost_emission")  # the hmm's lost state (compared by `differences`)
 MAX_POSITION_SCALE = 100.0  # spacings: a larger scale is not a right decision's error
 
@@ -268,44 +266,6 @@ class Calibration:
         return f"{head}: constant {self.intercept:.3f}"
 
 
-def fit_calibration(evidence: np.ndarray, correct: np.ndarray, method: str = "logistic",
-                    configuration: Mapping[str, Any] | None = None) -> Calibration:
-    """Learn the map on a calibration split: (F, len(FEATURES)) evidence of its decided frames and whether each
-    was correct (see the module's definitions of the methods)."""
-    if method not in METHODS:
-        raise CalibrationError(f"unknown calibration method {method!r}; use one of {', '.join(METHODS)}")
-    evidence = np.asarray(evidence, dtype=np.float64)
-    correct = np.asarray(correct, dtype=bool)
-    configuration = dict(configuration or {}, frames=int(len(correct)))
-    hits = int(correct.sum())
-    if hits in (0, len(correct)):
-        return Calibration("constant", FEATURES, intercept=(hits + 1) / (len(correct) + 2), configuration=configuration)
-    if method == "isotonic":
-        from sklearn.isotonic import IsotonicRegression
-
-        from vpr_voter.evaluation.metrics import pr_curve
-
-        aucs = [pr_curve(evidence[:, i], correct).auc for i in range(len(FEATURES))]
-        best = int(np.argmax(aucs))
-        model = IsotonicRegression(y_min=0.0, y_max=1.0, out_of_bounds="clip").fit(evidence[:, best], correct)
-        return Calibration("isotonic", (FEATURES[best],), x=tuple(float(v) for v in model.X_thresholds_),
-                           y=tuple(float(v) for v in model.y_thresholds_), configuration=configuration)
-    from sklearn.linear_model import LogisticRegression, LogisticRegressionCV
-
-    # standardised features, so that one L2 strength suits them all; stored in the features' own units
-    mean, scale = evidence.mean(axis=0), evidence.std(axis=0)
-    scale = np.where(scale > 0, scale, 1.0)
-    standard = (evidence - mean) / scale
-    folds = min(5, hits, len(correct) - hits)
-    if folds >= 2:
-        model = LogisticRegressionCV(Cs=10, cv=folds, scoring="neg_log_loss").fit(standard, correct)
-    else:
-        model = LogisticRegression().fit(standard, correct)
-    weights = model.coef_[0] / scale
-    intercept = float(model.intercept_[0] - np.sum(weights * mean))
-    return Calibration("logistic", FEATURES, tuple(float(w) for w in weights), intercept, configuration=configuration)
-
-
 # ---- the file ----
 
 def write_calibrations(path: str | Path, calibrations: Sequence[Calibration], comment: str = "") -> None:
@@ -352,65 +312,3 @@ def load_calibration(path: str | Path, rule: str | None = None, sequence: str | 
                                "--calibrate with that rule (and --sequence) to learn one")
     return max(chosen, key=lambda c: int(c.configuration.get("k", 0)))
 
-
-# ---- measures of calibration ----
-
-def split_frames(count: int, split: str) -> tuple[np.ndarray, np.ndarray]:
-    """(learn, held-out) frame indices: 'blocks', the first half then the rest (default: the held-out
-    frames are other places, so neighbouring, near-identical frames do not sit on both sides, and a
-    sequence window reaches back into the other split only by its inputs, never by their truth);
-    'interleaved', even then odd frames."""
-    if split == "blocks":
-        half = (count + 1) // 2
-        return np.arange(half), np.arange(half, count)
-    if split == "interleaved":
-        return np.arange(0, count, 2), np.arange(1, count, 2)
-    raise CalibrationError(f"unknown split {split!r}; use blocks or interleaved")
-
-
-@dataclass(frozen=True)
-class Reliability:
-    """The reliability diagram's bins (equal width over [0, 1]) and the measures of a confidence."""
-
-    counts: np.ndarray  # (B,) frames per bin
-    confidence: np.ndarray  # (B,) mean confidence per bin (NaN when empty)
-    accuracy: np.ndarray  # (B,) share correct per bin (NaN when empty)
-    ece: float  # expected calibration error: sum_b n_b / n * |accuracy_b - confidence_b|
-    auc_pr: float
-    recall_at_100_precision: float
-    recall_at_99_precision: float
-
-    def to_json(self, digits: int = 6) -> dict[str, Any]:
-        rounded = lambda a: [None if math.isnan(v) else round(float(v), digits) for v in a]  # noqa: E731
-        return {"ece": round(self.ece, digits), "auc_pr": round(self.auc_pr, digits),
-                "recall_at_100_precision": round(self.recall_at_100_precision, digits),
-                "recall_at_99_precision": round(self.recall_at_99_precision, digits),
-                "bins": {"count": [int(c) for c in self.counts], "confidence": rounded(self.confidence),
-                         "accuracy": rounded(self.accuracy)}}
-
-
-def recall_at_precision(confidence: np.ndarray, correct: np.ndarray, precision: float) -> float:
-    """The largest recall (correct accepted / all frames) of a confidence threshold whose accepted
-    decisions have at least `precision`; 0 if none has."""
-    from vpr_voter.evaluation.metrics import pr_curve
-
-    curve = pr_curve(confidence, correct)
-    ok = curve.recall[curve.precision >= precision - 1e-12]
-    return float(ok.max()) if len(ok) else 0.0
-
-
-def reliability(confidence: np.ndarray, correct: np.ndarray, bins: int = ECE_BINS) -> Reliability:
-    """The calibration measures of a confidence in [0, 1] against whether each decision was correct."""
-    from vpr_voter.evaluation.metrics import pr_curve
-
-    confidence = np.clip(np.asarray(confidence, dtype=np.float64), 0.0, 1.0)
-    correct = np.asarray(correct, dtype=bool)
-    index = np.minimum((confidence * bins).astype(np.int64), bins - 1)
-    counts = np.bincount(index, minlength=bins)
-    with np.errstate(invalid="ignore"):
-        mean_confidence = np.bincount(index, confidence, bins) / counts
-        accuracy = np.bincount(index, correct.astype(float), bins) / counts
-    filled = counts > 0
-    ece = float(np.sum(counts[filled] / max(len(correct), 1) * np.abs(accuracy[filled] - mean_confidence[filled])))
-    return Reliability(counts, mean_confidence, accuracy, ece, pr_curve(confidence, correct).auc,
-                       recall_at_precision(confidence, correct, 1.0), recall_at_precision(confidence, correct, 0.99))
