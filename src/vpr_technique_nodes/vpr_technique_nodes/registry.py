@@ -1,7 +1,7 @@
 """Technique names -> constructors, and the parameters each accepts (what the node declares).
 
 Each constructor imports its technique's module when it is called, so that a node or the evaluator
-loads only the techniques it runs and their libraries (OpenCV, torch, onnxruntime, protobuf)."""
+loads only the techniques it runs and their libraries (torch, onnxruntime, protobuf)."""
 from __future__ import annotations
 
 import importlib

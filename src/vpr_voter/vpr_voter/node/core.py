@@ -36,6 +36,9 @@ from vpr_voter.stages.sequence import SequenceResult, SequenceSettings, Sequence
 from vpr_voter.node.synchroniser import NS_PER_S, Decision, SyncConfig, Synchroniser
 from vpr_voter.voting.vote import vote
 from vpr_voter.voting.weights import parse_weights, weights_for
+# Imported where used: the map bag's reader (rosbags, vpr_msgs_py.dataset_bags) and the pose stage
+# (stages.pose_estimate, scipy's spatial modules), which only a voter with a `reference` map needs; at the
+# top they would add about a second to every voter's start (see docs/benchmarks.md, start-up).
 
 Pose = tuple[float, float, float, float, float, float, float]  # x, y, z, qx, qy, qz, qw
 

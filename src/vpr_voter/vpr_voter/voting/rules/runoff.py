@@ -23,6 +23,22 @@ ONE, SIMULTANEOUS = 0, 1  # IRV's `elimination` choices
 
 
 @inline_kernel
+def _first_round(candidates):
+    """The state of an elimination before its first round: every candidate `active` and `standing` (their labels,
+    ascending), no `score` yet, none marked `out`."""
+    return (np.ones(candidates, np.bool_), np.arange(candidates), np.zeros(candidates),
+            np.zeros(candidates, np.bool_))
+
+
+@inline_kernel
+def _count_round(frame, active, standing, counts):
+    """A round's first preferences among the `active` candidates into `counts`: the weight of the ballots
+    still continuing, and the leader's count among `standing`."""
+    continuing = first_preferences(frame, active, counts)
+    return continuing, counts[best(counts, standing, frame.tie)]
+
+
+@inline_kernel
 def _finish(score, standing, counts, total, round_no):
     """The candidates still standing score above every eliminated one, by their final count."""
     for c in standing:
@@ -78,16 +94,12 @@ def irv(frame, options):
     # Candidates without a first preference are eliminated together: removing them changes no
     # count, so this equals removing them one by one.
     simultaneous = options[0] == SIMULTANEOUS
-    active = np.ones(frame.candidates, np.bool_)
-    standing = np.arange(frame.candidates)  # the labels still standing, ascending
-    score = np.zeros(frame.candidates)
-    out = np.zeros(frame.candidates, np.bool_)
+    active, standing, score, out = _first_round(frame.candidates)
     counts = np.empty(frame.candidates)
     round_no = 0
     while len(standing):
         round_no += 1
-        continuing = first_preferences(frame, active, counts)
-        lead = counts[best(counts, standing, frame.tie)]
+        continuing, lead = _count_round(frame, active, standing, counts)
         fewest = rounded(counts[worst(counts, standing, frame.tie)])
         tied = True
         zero = False
@@ -113,17 +125,13 @@ def coombs(frame, options):
     one with the most last places. A ballot's last place among the standing candidates is its
     lowest-ranked one when it ranks them all; otherwise its weight is split evenly among those it
     leaves unranked. Exhausted ballots give no last place."""
-    active = np.ones(frame.candidates, np.bool_)
-    standing = np.arange(frame.candidates)  # the labels still standing, ascending
-    score = np.zeros(frame.candidates)
-    out = np.zeros(frame.candidates, np.bool_)
+    active, standing, score, out = _first_round(frame.candidates)
     counts = np.empty(frame.candidates)
     last = np.empty(frame.candidates)
     round_no = 0
     while len(standing):
         round_no += 1
-        continuing = first_preferences(frame, active, counts)
-        lead = counts[best(counts, standing, frame.tie)]
+        continuing, lead = _count_round(frame, active, standing, counts)
         if rounded(lead) > rounded(continuing / 2) or len(standing) == 1:
             _finish(score, standing, counts, continuing, round_no)
             return score, ratio(lead, continuing), False
@@ -185,10 +193,7 @@ def _borda_among(frame, active, points):
 def _borda_elimination(frame, below_mean):
     """Baldwin's (one lowest at a time) or Nanson's (all below the mean) rounds of Borda counts
     among the standing candidates, until one remains or none is eliminated."""
-    active = np.ones(frame.candidates, np.bool_)
-    standing = np.arange(frame.candidates)  # the labels still standing, ascending
-    score = np.zeros(frame.candidates)
-    out = np.zeros(frame.candidates, np.bool_)
+    active, standing, score, out = _first_round(frame.candidates)
     confidence = 1.0 if frame.candidates == 1 else 0.0  # a lone candidate is certain
     points = np.empty(frame.candidates)
     round_no = 0
