@@ -373,13 +373,13 @@ def test_packed_weights_are_read_in_one_copy_and_unpacked_ones_too():
     from vpr_technique_nodes import caffe_model
 
     values = np.random.default_rng(18).normal(size=(4, 3, 2)).astype(np.float32)
-    raw = caffe_model._RawBlob.FromString(blob(values))
+    raw = caffe_model.message("caffe_raw.BlobProto").FromString(blob(values))
     assert raw.data == values.tobytes() and list(raw.shape.dim) == [4, 3, 2]
     for encoded in (blob(values), blob(values, unpacked=True), blob(values, legacy=True)):
-        array = caffe_model.blob_array(caffe_model._RawBlob.FromString(encoded), "test")
+        array = caffe_model.blob_array(caffe_model.message("caffe_raw.BlobProto").FromString(encoded), "test")
         assert np.array_equal(array.reshape(values.shape), values)
     with pytest.raises(TechniqueError, match="holds 23 values but its shape"):
-        caffe_model.blob_array(caffe_model._RawBlob.FromString(field(7, field(1, varint(4) + varint(6))) +
+        caffe_model.blob_array(caffe_model.message("caffe_raw.BlobProto").FromString(field(7, field(1, varint(4) + varint(6))) +
                                                                field(5, values.tobytes()[:-4])), "test")
 
 

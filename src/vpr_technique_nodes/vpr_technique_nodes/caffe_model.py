@@ -17,6 +17,7 @@ a blob written unpacked falls back to the typed message.
 """
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 from typing import Iterator, NamedTuple
 
@@ -166,6 +167,7 @@ def _file(package: str, messages: dict, enums: dict):
     return proto
 
 
+@functools.cache
 def _classes() -> dict[str, type]:
     from google.protobuf import descriptor_pool, message_factory
 
@@ -176,14 +178,10 @@ def _classes() -> dict[str, type]:
             for package, messages in (("caffe", _CAFFE), ("caffe_raw", _RAW)) for name in messages}
 
 
-_CLASSES = _classes()
-NetParameter = _CLASSES["caffe.NetParameter"]
-LayerParameter = _CLASSES["caffe.LayerParameter"]
-V1LayerParameter = _CLASSES["caffe.V1LayerParameter"]
-BlobProto = _CLASSES["caffe.BlobProto"]
-BlobShape = _CLASSES["caffe.BlobShape"]
-_RawNet = _CLASSES["caffe_raw.NetParameter"]
-_RawBlob = _CLASSES["caffe_raw.BlobProto"]
+def message(name: str) -> type:
+    """The message class `name` ("caffe.NetParameter", "caffe_raw.BlobProto", ...); the classes are built on
+    the first call, so that importing this module needs no protobuf (the cnn extra's)."""
+    return _classes()[name]
 _V1_TYPE_NAMES = {number: string for number, string in V1_LAYER_TYPES.values()}
 
 
@@ -200,7 +198,7 @@ def blob_array(blob, where: str) -> np.ndarray:
     else:
         values = np.frombuffer(blob.double_data, "<f8")
     if values.size != count:  # written unpacked (or in several chunks): read it as the typed message
-        typed = BlobProto.FromString(blob.SerializeToString())
+        typed = message("caffe.BlobProto").FromString(blob.SerializeToString())
         values = np.array(typed.data or typed.double_data, np.float64)
     if values.size != count:
         raise TechniqueError(f"{where} holds {values.size} values but its shape {shape} needs {count}")
@@ -219,7 +217,7 @@ def read_caffemodel(path: str | Path, layers: set[str] | None = None) -> dict[st
     with `layers`, only those layers' blobs become arrays (the others' names are listed, with no blobs)."""
     from google.protobuf.message import DecodeError
 
-    net = _RawNet()
+    net = message("caffe_raw.NetParameter")()
     try:
         net.ParseFromString(_read_bytes(path, "caffemodel"))
     except DecodeError as error:
@@ -239,7 +237,7 @@ def read_prototxt(path: str | Path):
 
     try:
         text = _read_bytes(path, "prototxt").decode("utf-8")
-        return text_format.Parse(text, NetParameter(), allow_unknown_field=True)
+        return text_format.Parse(text, message("caffe.NetParameter")(), allow_unknown_field=True)
     except (text_format.ParseError, UnicodeDecodeError) as error:
         raise TechniqueError(f"{path} is not a Caffe .prototxt (text NetParameter): {error}") from error
 
@@ -258,7 +256,7 @@ def read_mean(path: str | Path) -> np.ndarray:
             raise TechniqueError(f"{path} is not a numeric .npy mean: {error}") from error
     else:
         try:
-            blob = _RawBlob.FromString(data)
+            blob = message("caffe_raw.BlobProto").FromString(data)
         except DecodeError as error:
             raise TechniqueError(f"{path} is neither a .npy array nor a Caffe .binaryproto: {error}") from error
         mean = blob_array(blob, f"{path}")

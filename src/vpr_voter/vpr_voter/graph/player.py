@@ -111,6 +111,55 @@ def wait_for_readers(node: Any, wait: ReaderWait, bound_s: float, say: Callable[
         rclpy.spin_once(node, timeout_sec=0.05)
 
 
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="vpr-play", description=__doc__.splitlines()[0])
+    p.add_argument("bag", type=Path)
+    p.add_argument("--rate", type=float, default=10.0, help="frames per second (default 10)")
+    p.add_argument("--topic", default=QUERY_TOPIC.lstrip("/"),
+                   help="image topic, relative so that `--ros-args -r __ns:=/robot1` moves it "
+                        f"(default {QUERY_TOPIC.lstrip('/')})")
+    p.add_argument("--wait", "--wait-timeout", dest="wait", type=float, default=DEFAULT_WAIT_S, metavar="SECONDS",
+                   help="wait at most this long for ready readers before the first frame "
+                        f"(default {DEFAULT_WAIT_S:g}); exit code 1 when none matched")
+    p.add_argument("--no-wait", action="store_true", help="play at once, whoever listens")
+    p.add_argument("--wait-for", type=int, default=1, help="matched readers to wait for (default 1)")
+    p.add_argument("--first", type=int, default=0, help="first frame to play")
+    p.add_argument("--count", type=int, default=0, help="frames to play (default: all)")
+    p.add_argument("--loop", action="store_true",
+                   help="play again from the start; each pass adds one pass's length to the stamps")
+    p.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (with --loop)")
+    return p
+
+
+def play(publisher: Any, frames: list, args: argparse.Namespace) -> int:
+    """Publish `frames` ((stamp ns, frame id, RGB image)) at `args.rate`, once or, with --loop, until
+    --duration, each pass's stamps one pass's length later; the number of frames published."""
+    from sensor_msgs.msg import Image
+
+    period = 1.0 / args.rate if args.rate > 0 else 0.0
+    start = time.monotonic()
+    played = 0
+    span = frames[-1][0] - frames[0][0] + (frames[1][0] - frames[0][0] if len(frames) > 1 else 1)
+    passes = 0
+    while True:
+        for stamp_ns, frame_id, image in frames:
+            if args.duration and time.monotonic() - start >= args.duration:
+                break
+            msg = Image()
+            msg.header.stamp.sec, msg.header.stamp.nanosec = ns_to_stamp(stamp_ns + passes * span)
+            msg.header.frame_id = frame_id
+            msg.encoding, msg.height, msg.width, msg.step, data = encode_rgb8(image)
+            msg.data = data.tobytes()
+            wait = start + played * period - time.monotonic()
+            if wait > 0:
+                time.sleep(wait)
+            publisher.publish(msg)
+            played += 1
+        passes += 1
+        if not args.loop or (args.duration and time.monotonic() - start >= args.duration):
+            return played
+
+
 def main(argv: list[str] | None = None) -> int:
     import rclpy
     from rclpy.duration import Duration
@@ -119,25 +168,10 @@ def main(argv: list[str] | None = None) -> int:
     from sensor_msgs.msg import Image
 
     argv = sys.argv if argv is None else argv
-    parser = argparse.ArgumentParser(prog="vpr-play", description=__doc__.splitlines()[0])
-    parser.add_argument("bag", type=Path)
-    parser.add_argument("--rate", type=float, default=10.0, help="frames per second (default 10)")
-    parser.add_argument("--topic", default=QUERY_TOPIC.lstrip("/"),
-                        help="image topic, relative so that `--ros-args -r __ns:=/robot1` moves it "
-                             f"(default {QUERY_TOPIC.lstrip('/')})")
-    parser.add_argument("--wait", "--wait-timeout", dest="wait", type=float, default=DEFAULT_WAIT_S, metavar="SECONDS",
-                        help="wait at most this long for ready readers before the first frame "
-                             f"(default {DEFAULT_WAIT_S:g}); exit code 1 when none matched")
-    parser.add_argument("--no-wait", action="store_true", help="play at once, whoever listens")
-    parser.add_argument("--wait-for", type=int, default=1, help="matched readers to wait for (default 1)")
-    parser.add_argument("--first", type=int, default=0, help="first frame to play")
-    parser.add_argument("--count", type=int, default=0, help="frames to play (default: all)")
-    parser.add_argument("--loop", action="store_true",
-                        help="play again from the start; each pass adds one pass's length to the stamps")
-    parser.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (with --loop)")
-    args = parser.parse_args(remove_ros_args(argv)[1:])
+    options = parser()
+    args = options.parse_args(remove_ros_args(argv)[1:])
     if args.wait < 0 or args.wait_for < 1:
-        parser.error("--wait takes seconds >= 0 and --wait-for a count >= 1")
+        options.error("--wait takes seconds >= 0 and --wait-for a count >= 1")
     try:
         frames = query_frames(args.bag)
     except BagError as error:
@@ -161,28 +195,7 @@ def main(argv: list[str] | None = None) -> int:
                 return EXIT_NO_READER
             if reason:
                 say(f"still waiting for {reason} after {args.wait:g} s; playing anyway")
-        period = 1.0 / args.rate if args.rate > 0 else 0.0
-        start = time.monotonic()
-        played = 0
-        span = frames[-1][0] - frames[0][0] + (frames[1][0] - frames[0][0] if len(frames) > 1 else 1)
-        passes = 0
-        while True:
-            for stamp_ns, frame_id, image in frames:
-                if args.duration and time.monotonic() - start >= args.duration:
-                    break
-                msg = Image()
-                msg.header.stamp.sec, msg.header.stamp.nanosec = ns_to_stamp(stamp_ns + passes * span)
-                msg.header.frame_id = frame_id
-                msg.encoding, msg.height, msg.width, msg.step, data = encode_rgb8(image)
-                msg.data = data.tobytes()
-                wait = start + played * period - time.monotonic()
-                if wait > 0:
-                    time.sleep(wait)
-                publisher.publish(msg)
-                played += 1
-            passes += 1
-            if not args.loop or (args.duration and time.monotonic() - start >= args.duration):
-                break
+        played = play(publisher, frames, args)
         node.get_logger().info(f"played {played} frames from {args.bag}")
         publisher.wait_for_all_acked(Duration(seconds=5.0))  # the reliable readers have every frame
     except KeyboardInterrupt:
@@ -192,7 +205,6 @@ def main(argv: list[str] | None = None) -> int:
         if rclpy.ok():
             rclpy.shutdown()
     return 0
-
 
 if __name__ == "__main__":
     sys.exit(main())
